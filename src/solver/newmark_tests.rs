@@ -679,3 +679,65 @@ fn a_system_error_passes_through_with_its_numbers() {
     assert_eq!(stepper.displacement()[0], before);
     assert!((stepper.time_s() - 2e-4).abs() < 1e-15);
 }
+
+/// The Duffing oscillator of the test above, counting its tangents.
+fn duffing() -> Duffing {
+    let k = (2.0 * PI * 10.0f64).powi(2);
+    Duffing {
+        m: 1.0,
+        c: 2.0,
+        k,
+        k3: 4.0 * k / 1e-4,
+        force_amplitude: 40.0,
+        forcing_rad_s: 2.0 * PI * 12.0,
+        jacobian: 0.0,
+        evaluations: 0,
+    }
+}
+
+#[test]
+fn a_reused_newton_matrix_reaches_the_full_newton_state_with_fewer_tangents() {
+    let (dt, steps) = (5e-5, 10_000);
+    let run = |max_tangent_age_steps: u32| {
+        let mut system = duffing();
+        let options = NewtonOptions { max_tangent_age_steps, ..NewtonOptions::default() };
+        let mut stepper =
+            NewmarkStepper::new(&mut system, Scheme::AVERAGE_ACCELERATION, options, 0.0, &[1e-2], &[0.0]).unwrap();
+        let tolerance = f64::max(1e-12 * system.displacement_scale(), 1e-16);
+        let mut iterations = 0u64;
+        for _ in 0..steps {
+            let report = stepper.step(&mut system, dt).unwrap();
+            iterations += u64::from(report.iterations);
+            assert!(report.correction_m <= tolerance && report.scaled_residual <= 1e-8, "{report:?}");
+        }
+        (stepper.displacement()[0], stepper.velocity()[0], iterations, system.evaluations as u64, tolerance)
+    };
+    let (u_full, v_full, iterations_full, tangents_full, tolerance) = run(0);
+    assert_eq!(tangents_full, iterations_full, "full Newton builds a matrix at every iteration");
+    for age in [1, 16] {
+        let (u, v, iterations, tangents, _) = run(age);
+        // Both are converged states of the same equations: they differ by less than the tolerance
+        // (each step's leftover error is below it and the oscillator is damped).
+        assert!((u - u_full).abs() <= 10.0 * tolerance, "age {age}: u {u} vs {u_full}");
+        assert!((v - v_full).abs() <= 10.0 * tolerance / dt, "age {age}: v {v} vs {v_full}");
+        assert!(iterations <= iterations_full + iterations_full / 20, "age {age}: {iterations} vs {iterations_full}");
+        assert!(tangents < iterations, "age {age}: {tangents} tangents for {iterations} iterations");
+        if age == 16 {
+            assert!(tangents < steps as u64, "age 16: {tangents} tangents for {steps} steps");
+        }
+    }
+}
+
+#[test]
+fn a_tangent_age_beyond_the_limit_is_refused() {
+    let mut system = LinearOscillators::sdof(1.0, 0.0, 1.0, 0.0, 0.0, 1.0);
+    let options =
+        NewtonOptions { max_tangent_age_steps: NewtonOptions::MAX_TANGENT_AGE_STEPS + 1, ..Default::default() };
+    match NewmarkStepper::new(&mut system, Scheme::default(), options, 0.0, &[0.0], &[0.0]) {
+        Err(SolverError::OutOfRange { parameter, value, .. }) => {
+            assert_eq!(parameter, "Newton max_tangent_age_steps");
+            assert_eq!(value, f64::from(NewtonOptions::MAX_TANGENT_AGE_STEPS + 1));
+        }
+        other => panic!("expected OutOfRange, got {other:?}"),
+    }
+}
