@@ -188,3 +188,49 @@ fn slip_breaks_the_strict_periodicity_reproducibly() {
     assert!(repeat > 1e-3 * peak_to_peak(first), "with slip the passes differ: {repeat:e}");
     assert!(a.iterations as f64 / (a.steps as f64) < 2.2);
 }
+
+/// The ring's equilibrium accelerations M^-1 f at every step of 20 ms of the default case, and
+/// the Newton iterations, with the given Newton options.
+fn default_case_ring_accelerations(options: NewtonOptions) -> ([Vec<f64>; 2], u64) {
+    let model = BearingModel::new(with_defect(DefectParams::outer(0.3e-3))).unwrap();
+    let state = model.static_equilibrium().unwrap();
+    let mut system = model.system(&state);
+    let (u0, v0) = (&state.displacement, &state.initial_velocity());
+    let mut stepper = NewmarkStepper::new(&mut system, Scheme::default(), options, 0.0, u0, v0).unwrap();
+    let (mut accel, mut iterations) = ([Vec::new(), Vec::new()], 0u64);
+    for _ in 0..(0.02 / DT).round() as usize {
+        iterations += u64::from(stepper.step(&mut system, DT).unwrap().iterations);
+        accel[0].push(stepper.equilibrium_acceleration(RING_X));
+        accel[1].push(stepper.equilibrium_acceleration(RING_Y));
+    }
+    (accel, iterations)
+}
+
+#[test]
+fn reusing_the_newton_matrix_for_the_confirming_iteration_is_as_accurate_as_full_newton() {
+    // Both solve the same implicit equations to the same tolerance; how close each comes to
+    // their exact solution is measured against a run converged far past the tolerance.
+    let full = NewtonOptions { max_tangent_age_steps: 0, ..NewtonOptions::default() };
+    let tight = NewtonOptions { correction_rel_tol: 1e-16, correction_abs_tol_m: 1e-22, residual_tol: 1e-12, ..full };
+    let (reference, _) = default_case_ring_accelerations(tight);
+    let (newton, newton_iterations) = default_case_ring_accelerations(full);
+    let (chord, chord_iterations) = default_case_ring_accelerations(NewtonOptions::default());
+    assert!(
+        chord_iterations <= newton_iterations + newton_iterations / 100,
+        "{chord_iterations} vs {newton_iterations}"
+    );
+    for (k, channel) in ["x", "y"].iter().enumerate() {
+        let scale = peak(&reference[k]);
+        let newton_error = largest_difference(&newton[k], &reference[k]) / scale;
+        let chord_error = largest_difference(&chord[k], &reference[k]) / scale;
+        let between = largest_difference(&chord[k], &newton[k]) / scale;
+        // The tolerance (1e-12 of the deflection, 8e-17 m) times the ring stiffness over its
+        // mass is ~1e-8 m/s^2, a few 1e-10 of the signal: full Newton's own error.
+        assert!(newton_error < 1e-9, "{channel}: full Newton {newton_error:e} off the converged solution");
+        assert!(
+            chord_error <= 1.5 * newton_error + 1e-12,
+            "{channel}: {chord_error:e} vs full Newton {newton_error:e}"
+        );
+        assert!(between < 1e-9, "{channel}: the two differ by {between:e} of the signal");
+    }
+}

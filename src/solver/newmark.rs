@@ -27,7 +27,7 @@ pub struct NewtonOptions {
     pub correction_abs_tol_m: f64,
     /// Residual tolerance relative to the system's `force_scale()` (default 1e-8).
     pub residual_tol: f64,
-    /// How many steps one Newton matrix may serve (default 0). 0: a new matrix at every iteration
+    /// How many steps one Newton matrix may serve (default 1). 0: a new matrix at every iteration
     /// (full Newton). n >= 1: the matrix is rebuilt at the first iteration of a step once it has
     /// served n steps, and at every iteration from the third on; the second iteration, which
     /// usually only confirms convergence, reuses it (a chord step: same tests, same tolerances).
@@ -41,7 +41,7 @@ impl Default for NewtonOptions {
             correction_rel_tol: 1e-12,
             correction_abs_tol_m: 1e-16,
             residual_tol: 1e-8,
-            max_tangent_age_steps: 0,
+            max_tangent_age_steps: 1,
         }
     }
 }
