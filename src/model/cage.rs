@@ -109,6 +109,29 @@ impl RotatingAngles {
         self.updates_since_seed += 1;
     }
 
+    /// Moves to the angles `offset + base[j]` (one per stored angle), which all advanced by the
+    /// same `increment` (rad): [`set_common`](Self::set_common) without a closure per angle, so
+    /// that both loops vectorise.
+    pub fn set_common_offset(&mut self, increment: f64, offset: f64, base: &[f64]) {
+        let n = self.angle.len();
+        for (a, b) in self.angle[..n].iter_mut().zip(&base[..n]) {
+            *a = offset + b;
+        }
+        let rotate =
+            self.seeded && self.updates_since_seed < RESEED_INTERVAL && increment.abs() <= MAX_ROTATED_INCREMENT_RAD;
+        if !rotate {
+            self.seed();
+            return;
+        }
+        let (s, c) = small_sin_cos(increment);
+        for (cos, sin) in self.cos[..n].iter_mut().zip(&mut self.sin[..n]) {
+            let (c0, s0) = (*cos, *sin);
+            *cos = c0 * c - s0 * s;
+            *sin = s0 * c + c0 * s;
+        }
+        self.updates_since_seed += 1;
+    }
+
     /// Recomputes every pair from its angle.
     fn seed(&mut self) {
         for j in 0..self.angle.len() {
@@ -166,7 +189,7 @@ impl CageAngles {
                 // Without jitter every ball turns by omega_c (t - t_last): rotating all of them by
                 // that one increment keeps the pairs on the exact angles to rounding.
                 let increment = self.cage_rate * (t - self.time);
-                self.angles.set_common(increment, |j| cage + base[j]);
+                self.angles.set_common_offset(increment, cage, base);
             }
         }
         self.time = t;

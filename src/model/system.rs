@@ -433,6 +433,10 @@ impl BearingSystem {
             accepted_size_m: 0.0,
             wide_simd: wide_simd_available(),
         };
+        // Constant without slip (the frame refreshes it with slip).
+        for (c, rate) in system.frame.centrifugal.iter_mut().zip(&system.cage.rate) {
+            *c = k.ball_mass * rate * rate;
+        }
         system.update_frame(0.0);
         system.spin_origin = system.cage.angles.angle[0];
         system.frame.t = f64::NAN;
@@ -489,25 +493,35 @@ impl BearingSystem {
     }
 
     /// Computes everything that depends on time only, once per new `t`.
-    #[allow(clippy::needless_range_loop)] // parallel arrays, indexed together
+    #[inline(always)]
     pub(crate) fn update_frame(&mut self, t: f64) {
-        if t == self.frame.t {
-            return;
+        // Newton's later iterations and the accepted state come back at the same t.
+        if t != self.frame.t {
+            self.refresh_frame(t);
         }
+    }
+
+    /// [`update_frame`](Self::update_frame) at a new `t`.
+    fn refresh_frame(&mut self, t: f64) {
         let k = self.k;
+        let n = k.balls;
         self.frame.t = t;
         match &mut self.slip {
             Some(slip) => {
                 slip.offsets_at(t, &mut self.slip_offset, &mut self.slip_rate);
                 self.cage.update(t, Some((&self.slip_offset, &self.slip_rate)));
+                // Without slip every ball turns at omega_c and this never changes.
+                for (c, rate) in self.frame.centrifugal[..n].iter_mut().zip(&self.cage.rate[..n]) {
+                    *c = k.ball_mass * rate * rate;
+                }
             }
             None => self.cage.update(t, None),
         }
         let f = &mut self.frame;
         let angles = &self.cage.angles;
-        for j in 0..k.balls {
-            f.gravity[j] = k.ball_mass * k.gravity * angles.sin[j];
-            f.centrifugal[j] = k.ball_mass * self.cage.rate[j] * self.cage.rate[j];
+        let weight = k.ball_mass * k.gravity;
+        for (g, sin) in f.gravity[..n].iter_mut().zip(&angles.sin[..n]) {
+            *g = weight * sin;
         }
         f.applied_x = k.load_x;
         f.applied_y = k.load_y - k.ring_mass * k.gravity;
@@ -544,9 +558,10 @@ impl BearingSystem {
         let centre = match d.shape.location {
             DefectLocation::Outer { angle_rad } => {
                 let (sin_d, cos_d) = d.centre_sin_cos;
-                for j in 0..k.balls {
+                let (cos, sin) = (&angles.cos[..n], &angles.sin[..n]);
+                for j in 0..n {
                     // A cheap dot product screens the balls; the few candidates get the exact angle.
-                    if angles.cos[j] * cos_d + angles.sin[j] * sin_d > d.candidate_cos {
+                    if cos[j] * cos_d + sin[j] * sin_d > d.candidate_cos {
                         let rel = wrap_angle(angles.angle[j] - angle_rad);
                         if rel.abs() <= instant.half_span_rad {
                             let (h, h_rate) = d.shape.sink(&instant, rel, rates[j]);
@@ -561,8 +576,9 @@ impl BearingSystem {
             DefectLocation::Inner { angle_rad } => {
                 let centre = angle_rad + k.shaft_rate * t;
                 let (_, cos_d, sin_d) = d.centre_phase.update(t);
-                for j in 0..k.balls {
-                    if angles.cos[j] * cos_d + angles.sin[j] * sin_d > d.candidate_cos {
+                let (cos, sin) = (&angles.cos[..n], &angles.sin[..n]);
+                for j in 0..n {
+                    if cos[j] * cos_d + sin[j] * sin_d > d.candidate_cos {
                         let rel = wrap_angle(angles.angle[j] - centre);
                         if rel.abs() <= instant.half_span_rad {
                             let (h, h_rate) = d.shape.sink(&instant, rel, rates[j] - k.shaft_rate);
@@ -680,6 +696,7 @@ impl BearingSystem {
     }
 
     /// f(t, u, v) and, with `TANGENT`, the factorized J = wm M + wc C_t + wk K_t.
+    #[inline]
     pub(crate) fn evaluate<const TANGENT: bool>(
         &mut self,
         t: f64,
@@ -827,6 +844,7 @@ impl SecondOrderSystem for BearingSystem {
         &self.mass
     }
 
+    #[inline]
     fn force_and_tangent(
         &mut self,
         t: f64,
@@ -838,11 +856,13 @@ impl SecondOrderSystem for BearingSystem {
         self.evaluate::<true>(t, u, v, weights, force)
     }
 
+    #[inline]
     fn force(&mut self, t: f64, u: &[f64], v: &[f64], force: &mut [f64]) -> Result<(), SystemError> {
         let unused = NewtonWeights { mass: 0.0, damping: 0.0, stiffness: 0.0 };
         self.evaluate::<false>(t, u, v, unused, force)
     }
 
+    #[inline]
     fn solve_in_place(&mut self, rhs: &mut [f64]) -> Result<(), SystemError> {
         #[cfg(target_arch = "x86_64")]
         if self.wide_simd {
