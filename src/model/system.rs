@@ -254,15 +254,17 @@ fn ball_terms<T: Real>(
     let distance = (dx * dx + dy * dy).sqrt();
     let inner_deflection = T::splat(k.inner_reach()) - distance - sink_i;
     let inner_root = inner_deflection.at_least(floor).sqrt();
-    // One division for the three reciprocals.
-    let q = T::splat(1.0) / (outer_root * inner_root * distance);
+    // 1/|d| starts as soon as |d| is known, in parallel with the inner root: the force needs no
+    // other reciprocal, so its chain is one square root shorter. The slopes share a second one.
+    let inverse_distance = T::splat(1.0) / distance;
+    let q = T::splat(1.0) / (outer_root * inner_root);
     let kin = contact::kinematics_from_distance(
         dx,
         dy,
         rd * c - r * ad * sn - T::splat(ring.xd),
         rd * sn + r * ad * c - T::splat(ring.yd),
         distance,
-        q * outer_root * inner_root,
+        inverse_distance,
     );
     let outer = contact::kramer_from_root(
         k.k_outer,
@@ -270,7 +272,7 @@ fn ball_terms<T: Real>(
         outer_deflection,
         rd - sink_o_rate,
         outer_root,
-        q * inner_root * distance,
+        q * inner_root,
     );
     let inner = contact::kramer_from_root(
         k.k_inner,
@@ -278,7 +280,7 @@ fn ball_terms<T: Real>(
         inner_deflection,
         -kin.separation_rate - sink_i_rate,
         inner_root,
-        q * outer_root * distance,
+        q * outer_root,
     );
     let t = contact::contact_terms::<T, true>(&kin, inner, c, sn, ad, w);
     let diag = t.j_ball_ball

@@ -418,3 +418,72 @@ fn non_finite_states_fail_with_the_degree_of_freedom() {
     p.system.force_and_tangent(0.0, &p.u, &p.v, STIFFNESS, &mut f).unwrap();
     assert!(f.iter().all(|x| x.is_finite()));
 }
+
+/// f(t, u, v) written out from MODEL.md §2 one ball at a time, with the system's own ball
+/// angles and defect sinks at `t`: what the vectorised ball loop must reproduce to round-off.
+fn reference_force(s: &BearingSystem, u: &[f64], v: &[f64]) -> Vec<f64> {
+    let (k, frame) = (&s.k, &s.frame);
+    let (x, y, xd, yd) = (u[RING_X], u[RING_Y], v[RING_X], v[RING_Y]);
+    let hertz = |stiffness: f64, delta: f64, rate: f64| {
+        if delta <= 0.0 {
+            return 0.0;
+        }
+        (stiffness * delta.powf(1.5) + k.contact_damping * 1.5 * stiffness * delta.sqrt() * rate).max(0.0)
+    };
+    let mut f = vec![0.0; u.len()];
+    f[RING_X] = frame.applied_x - k.support_damping * xd;
+    f[RING_Y] = frame.applied_y - k.support_damping * yd;
+    for j in 0..k.balls {
+        let (c, sn, w) = (s.cage.angles.cos[j], s.cage.angles.sin[j], s.cage.rate[j]);
+        let (rho, rhod) = (u[FIRST_BALL + j], v[FIRST_BALL + j]);
+        let (dx, dy) = (rho * c - x, rho * sn - y);
+        let chi = dx.hypot(dy);
+        let (nx, ny) = (dx / chi, dy / chi);
+        let delta_in = k.inner_radius + k.ball_radius - chi - k.half_clearance - frame.sink_inner[j];
+        let delta_out = rho + k.ball_radius - k.outer_radius - k.half_clearance - frame.sink_outer[j];
+        let approach = nx * (rhod * c - rho * w * sn - xd) + ny * (rhod * sn + rho * w * c - yd);
+        let q_in = hertz(k.k_inner, delta_in, -approach - frame.sink_inner_rate[j]);
+        let q_out = hertz(k.k_outer, delta_out, rhod - frame.sink_outer_rate[j]);
+        f[RING_X] -= q_in * nx;
+        f[RING_Y] -= q_in * ny;
+        f[FIRST_BALL + j] =
+            k.ball_mass * rho * w * w - k.ball_mass * k.gravity * sn - q_out + q_in * (nx * c + ny * sn);
+    }
+    f
+}
+
+#[test]
+fn vectorised_force_equals_the_equations_written_out_ball_by_ball() {
+    let g = uer204().geometry;
+    let model = BearingModel::new(uer204()).unwrap();
+    let omega_s = uer204().shaft_speed_rad_per_s;
+    let size = 0.5e-3;
+    let outer_t = |phi| time_at_span_position(&model, size, g.outer_race_radius_m(), phi, 0.0);
+    let inner_t = |phi| time_at_span_position(&model, size, g.inner_race_radius_m(), phi, omega_s);
+    let mut unbalanced = uer204();
+    unbalanced.unbalance_kg_m = 1e-4;
+    let cases = [
+        (uer204(), 1.234e-3, "healthy"),
+        (unbalanced, 3.3e-3, "unbalance"),
+        (ModelParams { slip: Some(SlipParams { fraction: 0.02, seed: 11 }), ..uer204() }, 0.05, "slip"),
+        (with_defect(DefectParams::outer(size)), outer_t(-0.9), "outer, ball 7 on the ramp"),
+        (with_defect(DefectParams::outer(size)), outer_t(-0.3), "outer, ball 7 on the floor"),
+        (with_defect(DefectParams::inner(size)), inner_t(-0.9), "inner, ball 7 on the ramp"),
+        (with_defect(DefectParams::ball(size)), 1e-6, "ball defect on the outer race"),
+        (ModelParams::new(Geometry::ball_mm(9, 7.9375, 39.04, 0.0)), 2e-3, "nine balls"),
+    ];
+    for (params, t, label) in cases {
+        for portable in [false, true] {
+            let mut p = probe(params.clone(), t, 0.2e-6, 2e-3);
+            if portable {
+                p.system.use_portable_loop();
+            }
+            let f = force_at(&mut p.system, p.t, &p.u, &p.v);
+            let reference = reference_force(&p.system, &p.u, &p.v);
+            for (dof, (a, b)) in f.iter().zip(&reference).enumerate() {
+                // Round-off of ~7 kN contact loads, far below any physical force.
+                assert!((a - b).abs() <= 1e-12 * 12e3, "{label} (portable {portable}) dof {dof}: {a} vs {b}");
+            }
+        }
+    }
+}
