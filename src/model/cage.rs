@@ -43,6 +43,9 @@ pub struct RotatingAngles {
     increment: Vec<f64>,
     updates_since_seed: u32,
     seeded: bool,
+    /// The last common increment and its (sin, cos): a fixed step repeats it, and the series
+    /// would otherwise sit on the path from one time step's state to the next.
+    common_rotation: (f64, (f64, f64)),
 }
 
 impl RotatingAngles {
@@ -55,6 +58,7 @@ impl RotatingAngles {
             increment: vec![0.0; count],
             updates_since_seed: 0,
             seeded: false,
+            common_rotation: (0.0, (0.0, 1.0)),
         }
     }
 
@@ -123,7 +127,10 @@ impl RotatingAngles {
             self.seed();
             return;
         }
-        let (s, c) = small_sin_cos(increment);
+        if increment != self.common_rotation.0 {
+            self.common_rotation = (increment, small_sin_cos(increment));
+        }
+        let (s, c) = self.common_rotation.1;
         for (cos, sin) in self.cos[..n].iter_mut().zip(&mut self.sin[..n]) {
             let (c0, s0) = (*cos, *sin);
             *cos = c0 * c - s0 * s;
