@@ -43,6 +43,9 @@ pub struct RotatingAngles {
     increment: Vec<f64>,
     updates_since_seed: u32,
     seeded: bool,
+    /// The last common increment and its (sin, cos): a fixed step repeats it, and the series
+    /// would otherwise sit on the path from one time step's state to the next.
+    common_rotation: (f64, (f64, f64)),
 }
 
 impl RotatingAngles {
@@ -55,6 +58,7 @@ impl RotatingAngles {
             increment: vec![0.0; count],
             updates_since_seed: 0,
             seeded: false,
+            common_rotation: (0.0, (0.0, 1.0)),
         }
     }
 
@@ -105,6 +109,32 @@ impl RotatingAngles {
             let (c0, s0) = (cos[j], sin[j]);
             cos[j] = c0 * c - s0 * s;
             sin[j] = s0 * c + c0 * s;
+        }
+        self.updates_since_seed += 1;
+    }
+
+    /// Moves to the angles `offset + base[j]` (one per stored angle), which all advanced by the
+    /// same `increment` (rad): [`set_common`](Self::set_common) without a closure per angle, so
+    /// that both loops vectorise.
+    pub fn set_common_offset(&mut self, increment: f64, offset: f64, base: &[f64]) {
+        let n = self.angle.len();
+        for (a, b) in self.angle[..n].iter_mut().zip(&base[..n]) {
+            *a = offset + b;
+        }
+        let rotate =
+            self.seeded && self.updates_since_seed < RESEED_INTERVAL && increment.abs() <= MAX_ROTATED_INCREMENT_RAD;
+        if !rotate {
+            self.seed();
+            return;
+        }
+        if increment != self.common_rotation.0 {
+            self.common_rotation = (increment, small_sin_cos(increment));
+        }
+        let (s, c) = self.common_rotation.1;
+        for (cos, sin) in self.cos[..n].iter_mut().zip(&mut self.sin[..n]) {
+            let (c0, s0) = (*cos, *sin);
+            *cos = c0 * c - s0 * s;
+            *sin = s0 * c + c0 * s;
         }
         self.updates_since_seed += 1;
     }
@@ -166,7 +196,7 @@ impl CageAngles {
                 // Without jitter every ball turns by omega_c (t - t_last): rotating all of them by
                 // that one increment keeps the pairs on the exact angles to rounding.
                 let increment = self.cage_rate * (t - self.time);
-                self.angles.set_common(increment, |j| cage + base[j]);
+                self.angles.set_common_offset(increment, cage, base);
             }
         }
         self.time = t;
