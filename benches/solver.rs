@@ -199,6 +199,15 @@ fn bench_pieces() {
             black_box(&rhs);
         }
     });
+    // The chord iteration: the force at the same t, solved with the matrix the system holds.
+    let chord = best_ns(5, 200_000, |count| {
+        for _ in 0..count {
+            probe.force(black_box(t0), black_box(&u), black_box(&v), &mut force).unwrap();
+            rhs.copy_from_slice(&force);
+            probe.solve_in_place(&mut rhs).unwrap();
+            black_box(&rhs);
+        }
+    });
     let mut k = 0u64;
     let new_t = best_ns(5, 200_000, |count| {
         for _ in 0..count {
@@ -220,7 +229,11 @@ fn bench_pieces() {
         }
     });
     let per_step = iterations as f64 / steps as f64;
-    let newton = new_t + (per_step - 1.0).max(0.0) * same_t;
+    // With the default options the first iteration of a step builds the Newton matrix at the new
+    // t, the second reuses it (a chord iteration) and any further one rebuilds it at the same t.
+    let chord_iterations = (per_step - 1.0).clamp(0.0, 1.0);
+    let rebuilt_iterations = (per_step - 2.0).max(0.0);
+    let newton = new_t + chord_iterations * chord + rebuilt_iterations * same_t;
 
     let channels = sim.config.output.channels.len();
     let mut decimator = Decimator::new(sim.config.timing.steps_per_sample as usize, channels).expect("a decimator");
@@ -256,16 +269,23 @@ fn bench_pieces() {
     );
     println!("  Newton iteration, force + tangent + solve, same t   {same_t:>6.1} ns");
     println!("  Newton iteration, force + tangent + solve, new t    {new_t:>6.1} ns");
+    println!("  chord iteration, force + solve (held matrix), same t {chord:>5.1} ns");
     println!("  Newmark step (stepper)                              {step:>6.1} ns  ({per_step:.2} iterations)");
     println!("    of which Newton iterations                        {newton:>6.1} ns");
-    println!("    of which the stepper's own work                   {:>6.1} ns", step - newton);
+    println!("    of which the stepper's own work                   {:>6.1} ns", (step - newton).max(0.0));
     println!(
         "  decimator push ({channels} channels, N = {})             {decimate:>6.1} ns",
         sim.config.timing.steps_per_sample
     );
     println!("  reading the output channels                         {read:>6.1} ns");
     println!("  sim::run, whole step                                {run_ns:>6.1} ns");
-    println!("    run loop overhead (run - step - decimator)        {:>6.1} ns", run_ns - step - decimate);
+    let overhead = run_ns - step - decimate;
+    if overhead >= 0.0 {
+        println!("    run loop overhead (run - step - decimator)        {overhead:>6.1} ns");
+    } else {
+        // The pieces are timed apart; their sum can exceed the whole by the timing noise.
+        println!("    run loop overhead (run - step - decimator)        below the noise ({overhead:.1} ns)");
+    }
 }
 
 /// Peak heap and allocations of one default-case run of `duration_s`.

@@ -183,26 +183,69 @@ struct Stage {
     /// Polyphase branch the next input goes to, counting down d-1, ..., 1, 0; an output follows 0.
     next_branch: usize,
     initial_branch: usize,
-    channels: usize,
     output: Vec<f64>,
 }
 
-/// Sum of products with four independent accumulators, so the compiler can vectorise it.
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (a_tail, b_tail) = (a4.remainder(), b4.remainder());
-    for (x, y) in a4.zip(b4) {
-        for j in 0..4 {
-            acc[j] += x[j] * y[j];
-        }
+/// True when this CPU runs the x86-64-v3 cascade.
+fn wide_simd_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Sum of products with four independent accumulators: lane l sums the products l, l + 4, ...
+/// in order, then (l0 + l1) + (l2 + l3) + the tail, on every path.
+#[inline(always)]
+fn dot<const WIDE: bool>(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let ((a4, a_tail), (b4, b_tail)) = (a[..n].as_chunks::<4>(), b[..n].as_chunks::<4>());
+    #[cfg(target_arch = "x86_64")]
+    let acc = if WIDE {
+        // SAFETY: WIDE is only set inside `cascade_wide`, which runs when the CPU has AVX2.
+        unsafe { lane_sums_avx2(a4, b4) }
+    } else {
+        lane_sums(a4, b4)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let acc = lane_sums(a4, b4);
     let mut tail = 0.0;
     for (x, y) in a_tail.iter().zip(b_tail) {
         tail += x * y;
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// The four lane sums of [`dot`].
+#[inline(always)]
+fn lane_sums(a: &[[f64; 4]], b: &[[f64; 4]]) -> [f64; 4] {
+    let mut acc = [0.0f64; 4];
+    for (x, y) in a.iter().zip(b) {
+        acc = [acc[0] + x[0] * y[0], acc[1] + x[1] * y[1], acc[2] + x[2] * y[2], acc[3] + x[3] * y[3]];
+    }
+    acc
+}
+
+/// [`lane_sums`] in one 256-bit register (the compiler's own vectorisation of it shuffles pairs).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn lane_sums_avx2(a: &[[f64; 4]], b: &[[f64; 4]]) -> [f64; 4] {
+    use std::arch::x86_64::{_mm256_add_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_setzero_pd, _mm256_storeu_pd};
+    let mut acc = _mm256_setzero_pd();
+    for (x, y) in a.iter().zip(b) {
+        // SAFETY: each pointer addresses four f64 of a live array.
+        let (x, y) = unsafe { (_mm256_loadu_pd(x.as_ptr()), _mm256_loadu_pd(y.as_ptr())) };
+        acc = _mm256_add_pd(acc, _mm256_mul_pd(x, y));
+    }
+    let mut lanes = [0.0f64; 4];
+    // SAFETY: `lanes` holds four f64.
+    unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), acc) };
+    lanes
 }
 
 impl Stage {
@@ -231,23 +274,26 @@ impl Stage {
             branches,
             next_branch: phase,
             initial_branch: phase,
-            channels,
             output: vec![0.0; channels],
         }
     }
 
-    /// Takes one input frame; true when an output frame is ready in `self.output`.
-    #[inline]
-    fn push(&mut self, frame: &[f64]) -> bool {
+    /// Takes one input frame into its branch's delay lines; true when an output is due (then
+    /// [`emit`](Self::emit) computes it). The cheap part, run for every input.
+    #[inline(always)]
+    fn store(&mut self, frame: &[f64]) -> bool {
         let p = self.next_branch;
         let branch = &mut self.branches[if self.polyphase { p } else { 0 }];
         let h = branch.history;
         if h > 0 {
-            branch.pos = if branch.pos == 0 { h - 1 } else { branch.pos - 1 };
-            for (c, &x) in frame.iter().enumerate().take(self.channels) {
-                let base = c * 2 * h + branch.pos;
-                branch.lines[base] = x;
-                branch.lines[base + h] = x;
+            let pos = if branch.pos == 0 { h - 1 } else { branch.pos - 1 };
+            branch.pos = pos;
+            // Channel c's line starts at c * 2h (indexing, not chunks: no division per input).
+            let mut at = pos;
+            for &x in frame {
+                branch.lines[at] = x;
+                branch.lines[at + h] = x;
+                at += 2 * h;
             }
         }
         if p != 0 {
@@ -255,17 +301,32 @@ impl Stage {
             return false;
         }
         self.next_branch = self.factor - 1;
-        for c in 0..self.channels {
+        true
+    }
+
+    /// Computes the output frame into `self.output` once [`store`](Self::store) said it is due.
+    #[inline(always)]
+    fn emit<const WIDE: bool>(&mut self) {
+        for (c, out) in self.output.iter_mut().enumerate() {
             let mut sum = 0.0;
             for b in &self.branches {
                 if b.history > 0 {
                     let start = c * 2 * b.history + b.pos + b.first;
-                    sum += dot(&b.coeffs, &b.lines[start..start + b.coeffs.len()]);
+                    sum += dot::<WIDE>(&b.coeffs, &b.lines[start..start + b.coeffs.len()]);
                 }
             }
-            self.output[c] = sum;
+            *out = sum;
         }
-        true
+    }
+
+    /// Takes one input frame; true when an output frame is ready in `self.output`.
+    #[inline(always)]
+    fn push<const WIDE: bool>(&mut self, frame: &[f64]) -> bool {
+        let due = self.store(frame);
+        if due {
+            self.emit::<WIDE>();
+        }
+        due
     }
 
     fn reset(&mut self) {
@@ -299,6 +360,8 @@ pub struct Decimator {
     delay_input_samples: usize,
     /// Output frame for N = 1 (no stages).
     passthrough: Vec<f64>,
+    /// The cascade runs compiled for x86-64-v3 (AVX2, FMA).
+    wide_simd: bool,
 }
 
 impl Decimator {
@@ -396,6 +459,7 @@ impl Decimator {
             stages,
             delay_input_samples: delay,
             passthrough: vec![0.0; channels],
+            wide_simd: wide_simd_available(),
         })
     }
 
@@ -405,20 +469,46 @@ impl Decimator {
         if frame.len() != self.channels {
             return Err(SolverError::DofMismatch { what: "decimator frame", len: frame.len(), dofs: self.channels });
         }
-        if self.stages.is_empty() {
+        let Some(first) = self.stages.first_mut() else {
             self.passthrough.copy_from_slice(frame);
             return Ok(Some(&self.passthrough));
-        }
-        if !self.stages[0].push(frame) {
+        };
+        // Most inputs only enter the first stage's delay line: that part stays inline.
+        if !first.store(frame) {
             return Ok(None);
         }
+        let ready = self.cascade();
+        Ok(if ready { self.stages.last().map(|s| s.output.as_slice()) } else { None })
+    }
+
+    /// The first stage's due output and everything it feeds; true when the last stage has an output.
+    fn cascade(&mut self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.wide_simd {
+            // SAFETY: `wide_simd` is set only when the CPU reports AVX2 and FMA.
+            return unsafe { self.cascade_wide() };
+        }
+        self.cascade_body::<false>()
+    }
+
+    /// [`cascade`](Self::cascade) compiled for x86-64-v3 (the dot products on 256-bit registers;
+    /// no FMA contraction, so the bits equal the baseline's).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn cascade_wide(&mut self) -> bool {
+        self.cascade_body::<true>()
+    }
+
+    #[inline(always)]
+    fn cascade_body<const WIDE: bool>(&mut self) -> bool {
+        self.stages[0].emit::<WIDE>();
         for j in 1..self.stages.len() {
             let (done, rest) = self.stages.split_at_mut(j);
-            if !rest[0].push(&done[j - 1].output) {
-                return Ok(None);
+            if !rest[0].push::<WIDE>(&done[j - 1].output) {
+                return false;
             }
         }
-        Ok(self.stages.last().map(|s| s.output.as_slice()))
+        true
     }
 
     /// Clears the filter state, as if newly built.

@@ -236,3 +236,33 @@ fn bad_configurations_are_refused() {
     let mut decimator = Decimator::new(40, 2).unwrap();
     assert!(matches!(decimator.push(&[1.0]), Err(SolverError::DofMismatch { len: 1, dofs: 2, .. })));
 }
+
+#[test]
+fn the_x86_64_v3_cascade_gives_the_portable_cascades_bits() {
+    if !wide_simd_available() {
+        eprintln!("SKIPPED: this CPU has no AVX2 + FMA, so there is only the portable cascade");
+        return;
+    }
+    for n in FACTORS {
+        let mut wide = Decimator::new(n, 3).unwrap();
+        let mut portable = Decimator::new(n, 3).unwrap();
+        portable.wide_simd = false;
+        assert!(wide.wide_simd);
+        let mut outputs = 0;
+        for i in 0..(50 * n) {
+            let x = i as f64 * 0.37;
+            let frame = [x.sin(), (1.3 * x).cos() * 1e3, if i % 17 == 0 { 1e-6 } else { 0.0 }];
+            let a = wide.push(&frame).unwrap().map(<[f64]>::to_vec);
+            let b = portable.push(&frame).unwrap().map(<[f64]>::to_vec);
+            if let (Some(a), Some(b)) = (&a, &b) {
+                let (a, b): (Vec<u64>, Vec<u64>) =
+                    (a.iter().map(|x| x.to_bits()).collect(), b.iter().map(|x| x.to_bits()).collect());
+                assert_eq!(a, b, "N = {n}, input {i}");
+                outputs += 1;
+            } else {
+                assert_eq!(a.is_some(), b.is_some(), "N = {n}, input {i}");
+            }
+        }
+        assert_eq!(outputs, 50, "N = {n}");
+    }
+}
