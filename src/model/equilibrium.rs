@@ -107,6 +107,15 @@ impl BearingModel {
         }
     }
 
+    /// The mass weight (1/s^2) of the static continuation: mu m_ring is the linearised series
+    /// stiffness of one ball carrying Stribeck's Q_max (at least 1 N).
+    fn continuation_mass_weight(&self) -> f64 {
+        let k = &self.constants;
+        let series = self.contact_stiffness().series_n_per_m1_5();
+        let q_max = (STRIBECK_FACTOR * self.static_force_scale() / k.balls as f64).max(1.0);
+        1.5 * series.powf(2.0 / 3.0) * q_max.cbrt() / k.ring_mass
+    }
+
     /// Rigid-ring Stribeck guess: ring along the load, each ball on the outer race with its share.
     fn stribeck_guess(&self, system: &BearingSystem) -> Vec<f64> {
         let k = &self.constants;
@@ -170,11 +179,27 @@ impl BearingModel {
         let mut step = vec![0.0; dofs];
         let mut trial = vec![0.0; dofs];
         let mut residual = f64::INFINITY;
+        // Weight of the mass in the Newton matrix K_t + mu M: zero (plain Newton) unless the
+        // ring touches no ball and K_t is singular; then a pseudo-time step (see below).
+        let mut mu = 0.0;
+        let continuation = self.continuation_mass_weight();
         for iteration in 0..STATIC_MAX_ITERATIONS {
             self.update_resting(&mut system, &mut u);
-            system
-                .evaluate::<true>(0.0, &u, &rest, stiffness_only, &mut force)
-                .map_err(|e| static_error(e, iteration))?;
+            let weights = NewtonWeights { mass: mu, ..stiffness_only };
+            match system.evaluate::<true>(0.0, &u, &rest, weights, &mut force) {
+                Ok(()) => {}
+                // Without a contact the ring has no stiffness: K_t + mu M with mu M as stiff as
+                // one loaded contact moves it along the net force until balls take the load
+                // (pseudo-transient continuation); mu shrinks back to zero as it converges.
+                Err(SystemError::Singular { .. }) if mu == 0.0 => {
+                    mu = continuation;
+                    let weights = NewtonWeights { mass: mu, ..stiffness_only };
+                    system
+                        .evaluate::<true>(0.0, &u, &rest, weights, &mut force)
+                        .map_err(|e| static_error(e, iteration))?;
+                }
+                Err(e) => return Err(static_error(e, iteration)),
+            }
             residual = norm(&force) / scale;
             if residual <= STATIC_TOLERANCE {
                 return Ok(self.finish(&system, u, iteration, residual));
@@ -202,6 +227,9 @@ impl BearingModel {
                 lambda *= 0.5;
             }
             u.copy_from_slice(&trial);
+            if mu > 0.0 {
+                mu = if mu > 1e-12 * continuation { 0.25 * mu } else { 0.0 };
+            }
         }
         Err(ModelError::StaticNotConverged { iterations: STATIC_MAX_ITERATIONS, residual })
     }

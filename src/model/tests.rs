@@ -270,32 +270,57 @@ fn uer204_static_state_matches_model_md() {
     assert!(close(q0, 6544.0, 1e-3), "zero clearance: {q0} N");
 }
 
-#[test]
-fn static_forces_balance_on_ring_and_balls() {
-    let params = uer204();
+/// Asserts Newton's equilibrium of the static state: ring (load + weight against the balls'
+/// inner loads) and every ball (outer load = inner load's radial part + centrifugal - weight).
+fn assert_static_balance(params: ModelParams) -> StaticState {
     let model = BearingModel::new(params.clone()).unwrap();
     let s = model.static_equilibrium().unwrap();
     let (x, y) = (s.displacement[RING_X], s.displacement[RING_Y]);
     let m_b = model.ball_mass_kg();
     let omega_c = model.cage_speed_rad_per_s();
+    let z = params.geometry.balls as usize;
+    let scale = params.radial_load_n.max(1.0);
     let (mut fx, mut fy) = (0.0, 0.0);
-    for j in 0..8 {
-        let alpha = std::f64::consts::TAU * j as f64 / 8.0;
+    for j in 0..z {
+        let alpha = std::f64::consts::TAU * j as f64 / z as f64;
         let rho = s.displacement[FIRST_BALL + j];
         let (dx, dy) = (rho * alpha.cos() - x, rho * alpha.sin() - y);
         let chi = dx.hypot(dy);
         let q = s.inner_loads_n[j];
         fx += q * dx / chi;
         fy += q * dy / chi;
-        // Ball: outer load = inner load's radial part + centrifugal - weight's radial part.
+        if s.resting_balls[j] {
+            continue;
+        }
         let radial = q * (dx * alpha.cos() + dy * alpha.sin()) / chi;
         let body = m_b * rho * omega_c * omega_c - m_b * 9.80665 * alpha.sin();
-        assert!((s.outer_loads_n[j] - radial - body).abs() < 1e-6, "ball {j}");
+        assert!((s.outer_loads_n[j] - radial - body).abs() < 1e-9 * scale.max(body.abs()), "ball {j}");
     }
     // The balls push the ring with the load plus its weight.
     let weight = params.ring_mass_kg * 9.80665;
-    assert!(fx.abs() < 1e-6, "fx {fx}");
-    assert!((fy - (-12e3 - weight)).abs() < 1e-6, "fy {fy}");
+    let (load_x, load_y) = (
+        params.radial_load_n * params.load_angle_rad.cos(),
+        params.radial_load_n * params.load_angle_rad.sin() - weight,
+    );
+    assert!((fx - load_x).abs() < 1e-9 * scale, "fx {fx} against {load_x}");
+    assert!((fy - load_y).abs() < 1e-9 * scale, "fy {fy} against {load_y}");
+    s
+}
+
+#[test]
+fn static_forces_balance_on_ring_and_balls() {
+    assert_static_balance(uer204());
+}
+
+#[test]
+fn a_fast_lightly_loaded_bearing_finds_its_static_state() {
+    // At 30000 rpm and 10 N the centrifugal force (~90 N per ball) pushes every ball off the
+    // ring in the Stribeck guess: the tangent is singular until the ring sinks onto the balls.
+    let params = ModelParams { shaft_speed_rad_per_s: rpm_to_rad_per_s(30000.0), radial_load_n: 10.0, ..uer204() };
+    let s = assert_static_balance(params);
+    assert!(s.residual <= 1e-10, "residual {:e}", s.residual);
+    assert!(s.inner_loads_n.iter().any(|&q| q > 0.0));
+    assert!(s.ring_modes_hz[0] > 0.0 && s.ball_mode_hz > 0.0);
 }
 
 #[test]
