@@ -9,7 +9,7 @@ use super::indicators::{Indicators, indicators};
 use super::iso10816::{MachineGroup, Support};
 use super::kurtogram::{KurtogramChoice, KurtogramOptions, MAX_KURTOGRAM_LEVEL, kurtogram_from_bins};
 use super::lines::{Line, strongest_lines};
-use super::markers::{Marker, MarkerSettings, marker_specs, measure_markers};
+use super::markers::{Family, Marker, MarkerSettings, marker_specs, measure_markers};
 use super::planner::SpectrumPlanner;
 use super::recording::Recording;
 use super::spectrum::{
@@ -297,6 +297,45 @@ fn kurtogram_min_bandwidth_hz(f: &FaultFrequencies, options: &AnalysisOptions) -
 }
 
 /// Antoni's rule of thumb for the depth of the kurtogram: log2(N) - 7 levels.
+/// Refuses an analysis where no fault family's fundamental (outer race, inner race, ball) could
+/// be measured: a verdict `none` there would read as "healthy" when nothing was looked at.
+fn check_fault_lines_measured(
+    markers: &[Marker],
+    settings: &MarkerSettings,
+    duration_s: f64,
+    reach_hz: f64,
+    band: Band,
+    nyquist_hz: f64,
+) -> Result<(), SignalError> {
+    let fundamentals: Vec<&Marker> = markers
+        .iter()
+        .filter(|m| m.is_fundamental() && matches!(m.family, Family::OuterRace | Family::InnerRace | Family::Ball))
+        .collect();
+    if fundamentals.is_empty() || fundamentals.iter().any(|m| m.prominence.is_some()) {
+        return Ok(());
+    }
+    let lowest_hz = fundamentals.iter().map(|m| m.expected_hz).fold(f64::INFINITY, f64::min);
+    // The window half-width is at least min_bins bins; it must end above the DC bin's half.
+    let needed_resolution_hz = lowest_hz / (settings.min_bins + 0.5);
+    let needed_reach_hz = fundamentals.iter().map(|m| m.search_hz.high_hz).fold(0.0, f64::max);
+    let names: Vec<String> = fundamentals.iter().map(|m| format!("{} {:.2} Hz", m.label, m.expected_hz)).collect();
+    let lines = match names.split_last() {
+        Some((last, rest)) if !rest.is_empty() => format!("{} and {last}", rest.join(", ")),
+        _ => names.join(""),
+    };
+    Err(SignalError::FaultLinesUnresolvable {
+        lines,
+        needed_resolution_hz,
+        needed_duration_s: 1.0 / needed_resolution_hz,
+        duration_s,
+        resolution_hz: 1.0 / duration_s,
+        needed_reach_hz,
+        reach_hz,
+        band_width_hz: band.width_hz(),
+        nyquist_hz,
+    })
+}
+
 fn default_kurtogram_level(samples: usize) -> u32 {
     let log2 = usize::BITS - 1 - samples.leading_zeros();
     log2.saturating_sub(7).min(MAX_KURTOGRAM_LEVEL)
@@ -464,14 +503,30 @@ pub fn analyze(
 
     let diagnosis_view = truncated(&envelope.spectrum, diagnosis_max_hz);
     let envelope_markers = measure_markers(&diagnosis_view, &specs, &settings);
-    let unreachable = envelope_markers.iter().filter(|m| m.prominence.is_none()).count();
-    if unreachable > 0 {
+    let too_near_dc = |m: &&Marker| m.prominence.is_none() && m.search_hz.low_hz <= 0.5 * resolution_hz;
+    let below = envelope_markers.iter().filter(too_near_dc).count();
+    let unmeasured = envelope_markers.iter().filter(|m| m.prominence.is_none()).count();
+    if below > 0 {
         notes.push(format!(
-            "{unreachable} markers lie beyond the envelope spectrum's {:.0} Hz (the band is {:.0} Hz wide) and were not measured",
+            "{below} markers lie too near 0 Hz for this record's {resolution_hz:.3} Hz resolution and were not measured"
+        ));
+    }
+    if unmeasured > below {
+        notes.push(format!(
+            "{} markers lie beyond the envelope spectrum's {:.0} Hz (the band is {:.0} Hz wide) and were not measured",
+            unmeasured - below,
             diagnosis_view.max_hz(),
             band.width_hz()
         ));
     }
+    check_fault_lines_measured(
+        &envelope_markers,
+        &settings,
+        n as f64 / sample_rate_hz,
+        diagnosis_view.max_hz(),
+        band,
+        nyquist_hz,
+    )?;
     let diagnosis = diagnose(
         &diagnosis_view,
         &envelope_markers,
@@ -592,6 +647,33 @@ mod tests {
         let json = serde_json::to_value(&outer).unwrap();
         assert_eq!(json["diagnosis"]["verdict"], "outer_race");
         assert!(!serde_json::to_string(&outer).unwrap().contains("null,null"));
+    }
+
+    #[test]
+    fn a_record_that_cannot_resolve_any_fault_line_is_refused_not_called_healthy() {
+        let g = cwru_de();
+        let mut planner = SpectrumPlanner::new();
+        let opts = AnalysisOptions::default();
+        // 10 rpm: BPFO 0.60 Hz, BPFI 0.90 Hz, BSF 0.24 Hz in a 0.34 s record (2.9 Hz bins).
+        let short = Noise::new(5).gaussian(4096, 1.0);
+        let error = analyze(&short, 12_000.0, &g, 10.0, &opts, &mut planner).unwrap_err();
+        let SignalError::FaultLinesUnresolvable { needed_duration_s, duration_s, .. } = &error else {
+            panic!("{error:?}")
+        };
+        assert!((duration_s - 4096.0 / 12_000.0).abs() < 1e-12);
+        // BSF at 10 rpm is the lowest line: 2.5 bins of it need 2.5 / 0.2362 Hz = 10.6 s.
+        let bsf = FaultFrequencies::at_rpm(&g, 10.0).bsf_hz;
+        assert!((needed_duration_s - 2.5 / bsf).abs() < 1e-9, "{needed_duration_s} s");
+        assert_eq!(error.parameter(), "samples");
+        assert!(error.to_string().contains("BPFO 0.60 Hz"), "{error}");
+        // Sampled at 64 Hz, no envelope spectrum reaches BPFO (107 Hz) at 1797 rpm.
+        let slow = Noise::new(6).gaussian(4096, 1.0);
+        let error = analyze(&slow, 64.0, &g, 1797.0, &opts, &mut planner).unwrap_err();
+        assert!(matches!(error, SignalError::FaultLinesUnresolvable { nyquist_hz: 32.0, .. }), "{error:?}");
+        // Long enough at the same speed, the record is analysed (and found healthy).
+        let long = Noise::new(7).gaussian(1 << 18, 1.0);
+        let healthy = analyze(&long, 12_000.0, &g, 60.0, &opts, &mut planner).unwrap();
+        assert_eq!(healthy.diagnosis.verdict, Verdict::None);
     }
 
     #[test]

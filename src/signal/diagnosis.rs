@@ -299,7 +299,10 @@ fn describe(f: &FamilyEvidence, markers: &[Marker], s: &DiagnosisSettings) -> St
     let fundamental = markers.iter().find(|m| m.label == f.fundamental);
     let Some(m) = fundamental else { return format!("{name}: no fundamental marker") };
     let (Some(found), Some(p), Some(q)) = (m.found_hz, f.fundamental_prominence, f.fundamental_modulation) else {
-        return format!("{name}: {} at {:.2} Hz lies beyond the spectrum", m.label, m.expected_hz);
+        return format!(
+            "{name}: {} at {:.2} Hz is not measured (its window {:.2}-{:.2} Hz reaches the DC bin or lies beyond the spectrum)",
+            m.label, m.expected_hz, m.search_hz.low_hz, m.search_hz.high_hz
+        );
     };
     let mut text = format!(
         "{name}: {} found at {found:.2} Hz (expected {:.2} Hz), {p:.1}x its floor, {:.1} % of the mean squared envelope",

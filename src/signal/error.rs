@@ -147,6 +147,34 @@ pub enum SignalError {
         /// Its value.
         value: f64,
     },
+    /// No fault family's fundamental can be measured: the record is too short to resolve the
+    /// lines or the envelope spectrum does not reach them, so no verdict would mean anything.
+    #[error(
+        "no fault line can be measured: {lines} need a resolution finer than {needed_resolution_hz:.3} Hz \
+         (a record of at least {needed_duration_s:.3} s; this one is {duration_s:.3} s, {resolution_hz:.3} Hz) \
+         and an envelope spectrum reaching {needed_reach_hz:.1} Hz (this one reaches {reach_hz:.1} Hz: \
+         band {band_width_hz:.1} Hz wide, Nyquist {nyquist_hz:.1} Hz)"
+    )]
+    FaultLinesUnresolvable {
+        /// The fundamentals, e.g. "BPFO 0.51 Hz, BPFI 0.79 Hz and 2xBSF 0.66 Hz".
+        lines: String,
+        /// Resolution the lowest fundamental needs (Hz).
+        needed_resolution_hz: f64,
+        /// Record length that gives it (s).
+        needed_duration_s: f64,
+        /// This record's length (s).
+        duration_s: f64,
+        /// This record's resolution (Hz).
+        resolution_hz: f64,
+        /// Highest frequency the fundamentals' windows reach (Hz).
+        needed_reach_hz: f64,
+        /// Highest frequency of this envelope spectrum (Hz).
+        reach_hz: f64,
+        /// Width of the envelope band (Hz).
+        band_width_hz: f64,
+        /// Half the sample rate (Hz).
+        nyquist_hz: f64,
+    },
     /// A signal that never changes: there is no vibration to analyse.
     #[error("the signal is constant ({value} m/s^2): there is no vibration to analyse")]
     ConstantSignal {
@@ -287,7 +315,11 @@ impl SignalError {
             MaxHzAboveNyquist { .. } | MaxHzBelowResolution { .. } => "max_hz",
             WelchSegmentTooLong { .. } | WelchSegmentTooShort { .. } | WelchWithEnvelope => "welch_segment",
             WelchOverlapWithoutSegment => "welch_overlap",
-            TooShort { .. } | TooLong { .. } | NonFiniteSample { .. } | ConstantSignal { .. } => "samples",
+            TooShort { .. }
+            | TooLong { .. }
+            | NonFiniteSample { .. }
+            | ConstantSignal { .. }
+            | FaultLinesUnresolvable { .. } => "samples",
             Geometry(e) => e.field,
             UnknownFormat { .. } => "format",
             UnknownUnit { .. } => "unit",
@@ -325,7 +357,11 @@ impl SignalError {
             | WelchSegmentTooShort { .. }
             | WelchOverlapWithoutSegment
             | WelchWithEnvelope => ErrorScope::Options,
-            TooShort { .. } | TooLong { .. } | NonFiniteSample { .. } | ConstantSignal { .. } => ErrorScope::Input,
+            TooShort { .. }
+            | TooLong { .. }
+            | NonFiniteSample { .. }
+            | ConstantSignal { .. }
+            | FaultLinesUnresolvable { .. } => ErrorScope::Input,
             Geometry(_) => ErrorScope::Bearing,
             _ => ErrorScope::Recording,
         }

@@ -179,7 +179,8 @@ pub struct Marker {
     pub expected_hz: f64,
     /// The window searched (Hz).
     pub search_hz: Band,
-    /// Frequency of the largest bin in the window, interpolated (Hz); absent beyond the spectrum.
+    /// Frequency of the largest bin in the window, interpolated (Hz); absent when the window lies
+    /// beyond the spectrum or reaches its DC bin (unresolved).
     pub found_hz: Option<f64>,
     /// Its amplitude, in the spectrum's unit.
     pub amplitude: Option<f64>,
@@ -208,7 +209,11 @@ pub fn measure_markers(spectrum: &Spectrum, specs: &[MarkerSpec], settings: &Mar
         .map(|s| {
             let w = half_width(s.expected_hz);
             let search = Band::new((s.expected_hz - w).max(0.0), s.expected_hz + w);
-            let inside = !spectrum.is_empty() && search.high_hz <= spectrum.max_hz() + 1e-9;
+            // Measurable: the window lies within the spectrum and clear of the DC bin (a line
+            // nearer 0 Hz than that is not resolved by this record's length).
+            let inside = !spectrum.is_empty()
+                && search.high_hz <= spectrum.max_hz() + 1e-9
+                && search.low_hz > 0.5 * spectrum.resolution_hz;
             let (mut found_hz, mut amplitude, mut noise_floor, mut prominence) = (None, None, None, None);
             let peak = if inside { spectrum.peak_in(search.low_hz, search.high_hz) } else { None };
             if let Some(peak) = peak {
