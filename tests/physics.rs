@@ -95,8 +95,9 @@ fn outer_at(size_mm: f64, impact: &str, steps_per_sample: u32) -> String {
     if size_mm == 0.3 && impact == "none" && steps_per_sample == 40 {
         return OUTER_03.to_owned();
     }
-    // A hair above 1/(N fs), so that N = ceil(1/(fs dt)) cannot round up to N + 1.
-    let dt = 1.0 / (f64::from(steps_per_sample) * 25600.0) * (1.0 - 1e-12);
+    // Exactly 1/(N fs): N = ceil(1/(fs dt)) is N, the round-off of the product being absorbed
+    // by steps_per_sample's tolerance for ratios that are integers up to round-off.
+    let dt = 1.0 / (f64::from(steps_per_sample) * 25600.0);
     format!(
         r#"{{"fault": {{"size": {{"law": "constant", "size_mm": {size_mm}}}, "impact": {{"model": "{impact}"}}}},
             "solver": {{"time_step_s": {dt:e}}}}}"#

@@ -14,7 +14,7 @@ use super::evolution::{SizeLaw, SizeSample};
 use super::lanes::{F8, Real};
 use super::params::DefectLocation;
 use super::slip::Slip;
-use crate::solver::{NewtonWeights, SecondOrderSystem, SystemError};
+use crate::solver::{NewtonWeights, SecondOrderSystem, SystemError, x86_64_v3_available};
 use std::f64::consts::PI;
 
 /// Index of the ring's x displacement in the state vector.
@@ -398,18 +398,6 @@ fn ball_loop<const TANGENT: bool>(
     sums
 }
 
-/// True when this CPU runs the x86-64-v3 ball loop.
-fn wide_simd_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 impl BearingSystem {
     /// A system at rest with no evaluation yet; `defect` and `slip` as resolved by the model.
     pub(crate) fn new(k: Constants, defect: Option<DefectRuntime>, slip: Option<Slip>) -> Self {
@@ -436,7 +424,7 @@ impl BearingSystem {
             displacement_scale: 1e-6,
             force_scale: 1.0,
             accepted_size_m: 0.0,
-            wide_simd: wide_simd_available(),
+            wide_simd: x86_64_v3_available(),
         };
         // Constant without slip (the frame refreshes it with slip).
         for (c, rate) in system.frame.centrifugal.iter_mut().zip(&system.cage.rate) {
@@ -490,11 +478,6 @@ impl BearingSystem {
     /// Ball-to-edge loads (N) at the last evaluation, (E-, E+) per ball; zero outside the span.
     pub fn edge_loads_n(&self) -> &[[f64; 2]] {
         &self.scratch.edge_load
-    }
-
-    /// Ball angles alpha_j (rad) at the last evaluated time.
-    pub fn ball_angles_rad(&self) -> &[f64] {
-        &self.cage.angles.angle
     }
 
     /// Computes everything that depends on time only, once per new `t`.

@@ -34,11 +34,6 @@ impl Band {
         self.high_hz - self.low_hz
     }
 
-    /// Centre frequency (Hz).
-    pub fn center_hz(&self) -> f64 {
-        0.5 * (self.low_hz + self.high_hz)
-    }
-
     /// Checks the band against a record of `samples` at `sample_rate_hz`: never clamped.
     pub fn validate(&self, sample_rate_hz: f64, samples: usize) -> Result<(), SignalError> {
         let (low_hz, high_hz) = (self.low_hz, self.high_hz);

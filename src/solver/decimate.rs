@@ -19,6 +19,7 @@
 //! frames beyond the last wanted input index (keep simulating the physics; do not pad with zeros)
 //! so the last wanted frame comes out.
 
+use super::cpu::x86_64_v3_available;
 use super::error::SolverError;
 use super::fir::{kaiser_beta, kaiser_lowpass, kaiser_taps, stopband_peak};
 
@@ -184,18 +185,6 @@ struct Stage {
     next_branch: usize,
     initial_branch: usize,
     output: Vec<f64>,
-}
-
-/// True when this CPU runs the x86-64-v3 cascade.
-fn wide_simd_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 /// Sum of products with four independent accumulators: lane l sums the products l, l + 4, ...
@@ -459,7 +448,7 @@ impl Decimator {
             stages,
             delay_input_samples: delay,
             passthrough: vec![0.0; channels],
-            wide_simd: wide_simd_available(),
+            wide_simd: x86_64_v3_available(),
         })
     }
 
@@ -535,11 +524,6 @@ impl Decimator {
     /// symmetric); also how many extra inputs flush the last wanted output out.
     pub fn delay_input_samples(&self) -> usize {
         self.delay_input_samples
-    }
-
-    /// The group delay in output samples, `delay_input_samples() / N` (may be fractional).
-    pub fn delay_output_samples(&self) -> f64 {
-        self.delay_input_samples as f64 / self.steps_per_sample as f64
     }
 
     /// Frames of latency: the k-th frame returned estimates the signal at input index

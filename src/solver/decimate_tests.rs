@@ -239,7 +239,7 @@ fn bad_configurations_are_refused() {
 
 #[test]
 fn the_x86_64_v3_cascade_gives_the_portable_cascades_bits() {
-    if !wide_simd_available() {
+    if !x86_64_v3_available() {
         eprintln!("SKIPPED: this CPU has no AVX2 + FMA, so there is only the portable cascade");
         return;
     }

@@ -4,6 +4,7 @@
 //! a step allocates nothing and costs O(dofs) outside the system's own force and solve. On any
 //! failure the state is left exactly as it was before the step, so nothing non-finite leaks.
 
+use super::cpu::x86_64_v3_available;
 use super::error::SolverError;
 use super::scheme::{Scheme, SchemeCoefficients};
 use super::system::{NewtonWeights, SecondOrderSystem};
@@ -328,18 +329,6 @@ fn first_non_finite(values: &[f64]) -> Option<usize> {
     values.iter().position(|x| !x.is_finite())
 }
 
-/// True when this CPU runs the x86-64-v3 step.
-fn wide_simd_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 impl NewmarkStepper {
     /// Starts at (t0, u0, v0) with the consistent acceleration a0 = M^-1 f(t0, u0, v0).
     pub fn new<S: SecondOrderSystem>(
@@ -404,7 +393,7 @@ impl NewmarkStepper {
                 age: 0,
                 weights: NewtonWeights { mass: 0.0, damping: 0.0, stiffness: 0.0 },
             },
-            wide_simd: wide_simd_available(),
+            wide_simd: x86_64_v3_available(),
         })
     }
 
