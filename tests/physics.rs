@@ -7,7 +7,10 @@
 
 use spall::bearing::FaultFrequencies;
 use spall::model::{BearingModel, DefectParams, ModelParams, StaticState};
-use spall::signal::{Band, EnvelopeSpectrum, SpectrumPlanner, Window, squared_envelope_spectrum, time_indicators};
+use spall::signal::{
+    Band, EnvelopeSpectrum, SpectrumOptions, SpectrumPlanner, Window, amplitude_spectrum, squared_envelope_spectrum,
+    time_indicators,
+};
 use spall::sim::{Flow, Limits, Simulation, SimulationRequest, normalize, parse_json, run};
 use spall::solver::{NewmarkStepper, NewtonOptions, Scheme, SolverError};
 use std::collections::HashMap;
@@ -194,6 +197,55 @@ fn a_healthy_bearing_shows_no_impacts() {
     // The defect's impacts: peaks above 10 g and a crest factor above 5.
     assert!(d.peak_m_s2 > 10.0 * 9.80665, "0.3 mm defect peak {} m/s^2", d.peak_m_s2);
     assert!(d.crest_factor > 5.0, "0.3 mm defect crest factor {}", d.crest_factor);
+}
+
+/// The fraction of a record's power that lies within three bins of a harmonic of `f` (Hann window).
+fn power_on_harmonics(samples: &[f64], fs: f64, f: f64) -> f64 {
+    let options = SpectrumOptions { window: Window::Hann, max_hz: None, welch: None };
+    let spectrum = amplitude_spectrum(samples, fs, &options, &mut SpectrumPlanner::new()).expect("spectrum");
+    let (mut on, mut all) = (0.0, 0.0);
+    for (k, a) in spectrum.amplitudes.iter().enumerate().skip(1) {
+        let frequency = k as f64 * spectrum.resolution_hz;
+        let power = a * a;
+        all += power;
+        if (frequency - (frequency / f).round() * f).abs() <= 3.0 * spectrum.resolution_hz {
+            on += power;
+        }
+    }
+    on / all
+}
+
+/// Both ring channels of a healthy bearing are ball-pass periodic: varying compliance and the balls
+/// entering and leaving the load zone near 3 and 9 o'clock, nothing else. The horizontal channel is
+/// the larger one (17.8 m/s^2 peak, docs/model.md §8) but its power, like the vertical one's, lies
+/// on the harmonics of BPFO: no impact of any other period, no sub-harmonic, no drift.
+#[test]
+fn a_healthy_bearings_vibration_is_ball_pass_periodic_in_both_directions() {
+    let mut request: SimulationRequest = parse_json(
+        br#"{"fault": {"location": "none"},
+        "output": {"duration_s": 1.0, "channels": ["accel_x", "accel_y"]}}"#,
+    )
+    .unwrap();
+    request.seed = Some(0);
+    let sim = normalize(&request, &Limits::default()).unwrap();
+    let mut channels = [Vec::new(), Vec::new()];
+    run(&sim, 8192, &AtomicBool::new(false), &mut |_| {}, &mut |chunk| {
+        for (channel, samples) in channels.iter_mut().zip(&chunk.samples) {
+            channel.extend(samples.iter().map(|&v| f64::from(v)));
+        }
+        Flow::Continue
+    })
+    .unwrap();
+    let fs = sim.config.output.sample_rate_hz;
+    let bpfo = sim.config.fault_frequencies.bpfo_hz;
+    for (name, samples) in ["accel_x", "accel_y"].iter().zip(&channels) {
+        let fraction = power_on_harmonics(samples, fs, bpfo);
+        assert!(fraction > 0.999, "{name}: {:.5} of the power on BPFO harmonics", fraction);
+    }
+    // An inner-race defect's strikes come at BPFI, not on the ball pass: the same measure sees them.
+    let inner = simulate(r#"{"fault": {"location": "inner", "angle_deg": 270}}"#);
+    let fraction = power_on_harmonics(&inner.accel_y, fs, bpfo);
+    assert!(fraction < 0.9, "inner-race defect: {fraction:.5} of the power on BPFO harmonics");
 }
 
 fn growth_through_the_stages(impact: &str) {
