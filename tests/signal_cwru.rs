@@ -4,23 +4,13 @@
 use spall::bearing::{FaultFrequencies, catalog};
 use spall::signal::recording::{DecodeOptions, Format, Recording, Unit, decode};
 use spall::signal::{AnalysisOptions, Band, SpectrumPlanner, Verdict, Window, analyze, squared_envelope_spectrum};
-use std::path::PathBuf;
 
-fn data_dir() -> PathBuf {
-    match std::env::var_os("SPALL_DATA_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-    }
-}
+mod data;
 
 /// The drive-end signal (g -> m/s^2) and the file's own speed, or `None` (with a loud message)
 /// when the data folder is absent.
 fn load(file: &str, id: &str) -> Option<(Recording, f64)> {
-    let path = data_dir().join("cwru").join(file);
-    if !path.exists() {
-        eprintln!("SKIPPED: {} not found (set SPALL_DATA_DIR to the folder holding cwru/)", path.display());
-        return None;
-    }
+    let path = data::cwru_file(file)?;
     let bytes = std::fs::read(&path).expect("readable data file");
     let options = DecodeOptions::new(Unit::G).with_sample_rate(12_000.0);
     let signal = decode(&bytes, Format::Mat, &options.clone().with_variable(format!("X{id}_DE_time"))).unwrap();

@@ -1,0 +1,35 @@
+//! The real recordings of `../shared/data` (see its README), found through `SPALL_DATA_DIR`.
+//!
+//! A test skips only when the whole data folder is absent, and says so on the terminal (written
+//! straight to stderr, which the test harness does not capture). A folder that is there but lacks
+//! a file is a failure, and so is an absent folder when `SPALL_REQUIRE_DATA=1` (CI sets it).
+
+use std::io::Write;
+use std::path::PathBuf;
+
+/// `SPALL_DATA_DIR`, defaulting to `../shared/data` beside the repository.
+pub fn data_dir() -> PathBuf {
+    match std::env::var_os("SPALL_DATA_DIR") {
+        Some(d) => PathBuf::from(d),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+    }
+}
+
+/// The path of `cwru/<file>`, or `None` after a loud message when the data folder is absent.
+pub fn cwru_file(file: &str) -> Option<PathBuf> {
+    let folder = data_dir().join("cwru");
+    if !folder.is_dir() {
+        let required = std::env::var("SPALL_REQUIRE_DATA").is_ok_and(|v| v == "1");
+        assert!(!required, "SPALL_REQUIRE_DATA=1 but {} is not a folder", folder.display());
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED: {} not found, so the real-data test for {file} did not run \
+             (set SPALL_DATA_DIR to the folder holding cwru/)",
+            folder.display()
+        );
+        return None;
+    }
+    let path = folder.join(file);
+    assert!(path.is_file(), "{} is missing from the data folder {}", file, folder.display());
+    Some(path)
+}
