@@ -428,13 +428,33 @@ fn hardening_duffing_converges_in_few_iterations_and_matches_a_fine_reference() 
     assert!(error < 1e-3, "error against RK4 {error:e}");
 }
 
-/// Returns a NaN force once u passes a threshold (as a model would past a singular contact).
-struct NanBeyond {
-    threshold_m: f64,
-    inner: LinearOscillators,
+/// The way a [`Faulty`] system misbehaves.
+#[derive(Debug, Clone, Copy)]
+enum Fault {
+    /// A NaN force once u passes this displacement (m), as a model would past a singular contact.
+    NanForceBeyond(f64),
+    /// A tangent ten times softer than the truth, so every Newton correction overshoots 9-fold.
+    SofterTangent,
+    /// A singular Newton matrix for any t after this time (s).
+    SingularAfter(f64),
 }
 
-impl SecondOrderSystem for NanBeyond {
+/// A linear oscillator that misbehaves as its [`Fault`] says.
+struct Faulty {
+    inner: LinearOscillators,
+    fault: Fault,
+    /// The time of the last tangent evaluation (s).
+    now_s: f64,
+}
+
+impl Faulty {
+    /// m = 1 kg, k = 1e4 N/m, undamped and unforced, displacement scale 1 mm.
+    fn sdof(fault: Fault) -> Self {
+        Self { inner: LinearOscillators::sdof(1.0, 0.0, 1e4, 0.0, 0.0, 1e-3), fault, now_s: 0.0 }
+    }
+}
+
+impl SecondOrderSystem for Faulty {
     fn dofs(&self) -> usize {
         1
     }
@@ -449,9 +469,12 @@ impl SecondOrderSystem for NanBeyond {
         w: NewtonWeights,
         force: &mut [f64],
     ) -> Result<(), SystemError> {
+        self.now_s = t;
         self.inner.force_and_tangent(t, u, v, w, force)?;
-        if u[0] > self.threshold_m {
-            force[0] = f64::NAN;
+        match self.fault {
+            Fault::NanForceBeyond(threshold_m) if u[0] > threshold_m => force[0] = f64::NAN,
+            Fault::SofterTangent => self.inner.jacobian[0] *= 0.1,
+            _ => {}
         }
         Ok(())
     }
@@ -459,6 +482,11 @@ impl SecondOrderSystem for NanBeyond {
         self.inner.force(t, u, v, force)
     }
     fn solve_in_place(&mut self, rhs: &mut [f64]) -> Result<(), SystemError> {
+        if let Fault::SingularAfter(time_s) = self.fault
+            && self.now_s > time_s
+        {
+            return Err(SystemError::Singular { time_s: self.now_s, dof: 0, pivot: 0.0 });
+        }
         self.inner.solve_in_place(rhs)
     }
     fn displacement_scale(&self) -> f64 {
@@ -471,7 +499,7 @@ impl SecondOrderSystem for NanBeyond {
 
 #[test]
 fn a_non_finite_force_is_a_typed_error_and_the_state_stays_clean() {
-    let mut system = NanBeyond { threshold_m: 5e-4, inner: LinearOscillators::sdof(1.0, 0.0, 1e4, 0.0, 0.0, 1e-3) };
+    let mut system = Faulty::sdof(Fault::NanForceBeyond(5e-4));
     let mut stepper =
         NewmarkStepper::new(&mut system, Scheme::AVERAGE_ACCELERATION, NewtonOptions::default(), 0.0, &[0.0], &[1.0])
             .unwrap();
@@ -501,47 +529,9 @@ fn a_non_finite_force_is_a_typed_error_and_the_state_stays_clean() {
     );
 }
 
-/// Reports a tangent ten times softer than the truth, so every Newton correction overshoots 9-fold.
-struct LyingTangent {
-    inner: LinearOscillators,
-}
-
-impl SecondOrderSystem for LyingTangent {
-    fn dofs(&self) -> usize {
-        1
-    }
-    fn mass_diagonal(&self) -> &[f64] {
-        self.inner.mass_diagonal()
-    }
-    fn force_and_tangent(
-        &mut self,
-        t: f64,
-        u: &[f64],
-        v: &[f64],
-        w: NewtonWeights,
-        force: &mut [f64],
-    ) -> Result<(), SystemError> {
-        self.inner.force_and_tangent(t, u, v, w, force)?;
-        self.inner.jacobian[0] *= 0.1;
-        Ok(())
-    }
-    fn force(&mut self, t: f64, u: &[f64], v: &[f64], force: &mut [f64]) -> Result<(), SystemError> {
-        self.inner.force(t, u, v, force)
-    }
-    fn solve_in_place(&mut self, rhs: &mut [f64]) -> Result<(), SystemError> {
-        self.inner.solve_in_place(rhs)
-    }
-    fn displacement_scale(&self) -> f64 {
-        self.inner.displacement_scale()
-    }
-    fn force_scale(&self) -> f64 {
-        self.inner.force_scale()
-    }
-}
-
 #[test]
 fn newton_that_cannot_converge_reports_its_numbers() {
-    let mut system = LyingTangent { inner: LinearOscillators::sdof(1.0, 0.0, 1e4, 0.0, 0.0, 1e-3) };
+    let mut system = Faulty::sdof(Fault::SofterTangent);
     let options = NewtonOptions { max_iterations: 12, ..NewtonOptions::default() };
     let mut stepper =
         NewmarkStepper::new(&mut system, Scheme::AVERAGE_ACCELERATION, options, 0.0, &[1e-3], &[0.0]).unwrap();
@@ -618,52 +608,9 @@ fn bad_parameters_are_refused_with_their_value_and_range() {
     assert!(matches!(new(&mut system, NewtonOptions::default(), &[0.0]), Err(SolverError::InvalidMass { dof: 0, .. })));
 }
 
-/// A system whose Newton matrix turns singular after a given time.
-struct SingularAfter {
-    time_s: f64,
-    inner: LinearOscillators,
-    now_s: f64,
-}
-
-impl SecondOrderSystem for SingularAfter {
-    fn dofs(&self) -> usize {
-        1
-    }
-    fn mass_diagonal(&self) -> &[f64] {
-        self.inner.mass_diagonal()
-    }
-    fn force_and_tangent(
-        &mut self,
-        t: f64,
-        u: &[f64],
-        v: &[f64],
-        w: NewtonWeights,
-        force: &mut [f64],
-    ) -> Result<(), SystemError> {
-        self.now_s = t;
-        self.inner.force_and_tangent(t, u, v, w, force)
-    }
-    fn force(&mut self, t: f64, u: &[f64], v: &[f64], force: &mut [f64]) -> Result<(), SystemError> {
-        self.inner.force(t, u, v, force)
-    }
-    fn solve_in_place(&mut self, rhs: &mut [f64]) -> Result<(), SystemError> {
-        if self.now_s > self.time_s {
-            return Err(SystemError::Singular { time_s: self.now_s, dof: 0, pivot: 0.0 });
-        }
-        self.inner.solve_in_place(rhs)
-    }
-    fn displacement_scale(&self) -> f64 {
-        self.inner.displacement_scale()
-    }
-    fn force_scale(&self) -> f64 {
-        self.inner.force_scale()
-    }
-}
-
 #[test]
 fn a_system_error_passes_through_with_its_numbers() {
-    let mut system =
-        SingularAfter { time_s: 2.5e-4, inner: LinearOscillators::sdof(1.0, 0.0, 1e4, 0.0, 0.0, 1e-3), now_s: 0.0 };
+    let mut system = Faulty::sdof(Fault::SingularAfter(2.5e-4));
     let mut stepper =
         NewmarkStepper::new(&mut system, Scheme::default(), NewtonOptions::default(), 0.0, &[1e-3], &[0.0]).unwrap();
     let dt = 1e-4;
