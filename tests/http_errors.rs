@@ -516,3 +516,126 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
     assert_eq!(r.status(), 200);
     server.shutdown().await;
 }
+
+/// POSTs raw bytes as JSON to `path`; returns (status, body).
+async fn post_raw(server: &TestServer, path: &str, body: Vec<u8>) -> (u16, Value) {
+    let r = server.client.post(server.url(path)).header("content-type", "application/json").body(body).send().await;
+    let r = r.unwrap();
+    let status = r.status().as_u16();
+    (status, r.json().await.unwrap())
+}
+
+fn messages(problem: &Value) -> Vec<String> {
+    problem["errors"].as_array().unwrap().iter().map(|e| e["message"].as_str().unwrap().to_string()).collect()
+}
+
+#[tokio::test]
+async fn oversized_lists_and_echoed_input_give_small_problems_with_their_pointer() {
+    let server = start(test_config(), sine_work(256, None)).await;
+    // Two million channel entries (about 20 MB): one error naming the limit, not one per entry.
+    let channels = vec!["\"accel_x\""; 2_000_000].join(",");
+    let body = format!(r#"{{"output":{{"channels":[{channels}]}}}}"#).into_bytes();
+    let (code, p) = post_raw(&server, "/v1/simulations", body).await;
+    assert_eq!(code, 422, "{p}");
+    let errors = p["errors"].as_array().unwrap();
+    assert_eq!(errors.len(), 1, "{}", &p.to_string()[..500]);
+    assert_eq!(errors[0]["pointer"], "/output/channels");
+    assert!(errors[0]["message"].as_str().unwrap().contains("limits.max_channels"), "{p}");
+
+    // A 20 MB designation is quoted in 64 characters with its length, and keeps its pointer.
+    let long = "X".repeat(20_000_000);
+    let body = serde_json::to_vec(&json!({"bearing": {"designation": long}})).unwrap();
+    let (code, p) = post_raw(&server, "/v1/simulations", body).await;
+    assert_eq!(code, 422);
+    assert_eq!(
+        p["type"],
+        "https://spall.dev/problems/validation",
+        "{}",
+        &p.to_string()[..300.min(p.to_string().len())]
+    );
+    assert_eq!(p["errors"][0]["pointer"], "/bearing/designation");
+    let message = &messages(&p)[0];
+    assert!(message.len() < 300 && message.contains("(20000000 characters)"), "{message}");
+
+    // The same for a preset name, a channel name (serde's message) and an analysis unit.
+    let (_, p) = post(&server, &json!({"preset": "p".repeat(100_000)})).await;
+    assert!(messages(&p)[0].len() < 300 && messages(&p)[0].contains("(100000 characters)"), "{p}");
+    let (_, p) = post(&server, &json!({"output": {"channels": ["c".repeat(100_000)]}})).await;
+    assert_eq!(p["errors"][0]["pointer"], "/output/channels/0");
+    assert!(messages(&p)[0].len() < 400 && messages(&p)[0].contains("(100000 characters)"), "{p}");
+    let samples: Vec<f64> = (0..4096).map(|i| (i as f64 * 0.7).sin()).collect();
+    let analysis = json!({"samples": samples, "sample_rate_hz": 12000, "unit": "u".repeat(100_000),
+        "bearing": {"designation": "6205-2RS JEM"}, "shaft_speed_rpm": 1797});
+    let (code, p) = post_raw(&server, "/v1/analyses", analysis.to_string().into_bytes()).await;
+    assert_eq!((code, p["errors"][0]["pointer"].as_str()), (422, Some("/unit")), "{p}");
+    assert!(messages(&p)[0].len() < 400 && messages(&p)[0].contains("(100000 characters)"), "{p}");
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn numbers_in_messages_are_compact() {
+    let server = start(test_config(), sine_work(256, None)).await;
+    let (_, p) = post(&server, &json!({"operating": {"shaft_speed_rpm": 1e308}})).await;
+    assert_eq!(messages(&p), ["1e308 rpm is outside the allowed range [10, 30000] rpm"]);
+    let (_, p) = post(&server, &json!({"output": {"duration_s": 1e300, "noise_rms_m_s2": 1e200}})).await;
+    let m = messages(&p);
+    assert!(m.iter().any(|m| m.starts_with("1e300 s exceeds the limit of ") && m.len() < 40), "{m:?}");
+    assert!(m.iter().any(|m| m == "1e200 m/s^2 is outside the allowed range [0, 10000] m/s^2"), "{m:?}");
+    // A unitless quantity has no stray spaces.
+    let (_, p) = post(&server, &json!({"solver": {"gamma": 0}})).await;
+    assert!(messages(&p).contains(&"0 is outside the allowed range [0.5, 1]".to_string()), "{p}");
+    // A sample that overflows on the way to m/s^2 says so.
+    let mut samples: Vec<f64> = (0..4096).map(|i| (i as f64 * 0.7).sin()).collect();
+    samples[0] = 1e308;
+    let analysis = json!({"samples": samples, "sample_rate_hz": 12000, "unit": "g",
+        "bearing": {"designation": "6205-2RS JEM"}, "shaft_speed_rpm": 1797});
+    let (code, p) = post_raw(&server, "/v1/analyses", analysis.to_string().into_bytes()).await;
+    assert_eq!(code, 422, "{p}");
+    let m = &messages(&p)[0];
+    assert!(m.contains("sample 0 (1e308 g) overflows when converted to SI"), "{m}");
+    // A query parameter of a raw upload.
+    let csv: String = samples[1..].iter().map(|x| format!("{x}\n")).collect();
+    let r = server
+        .client
+        .post(server.url("/v1/analyses?bearing=6205-2RS%20JEM&shaft_speed_rpm=1e308&unit=g&sample_rate_hz=12000"))
+        .header("content-type", "text/csv")
+        .body(csv)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    let p: Value = r.json().await.unwrap();
+    assert!(messages(&p)[0].contains("1e308 rpm"), "{p}");
+    server.shutdown().await;
+}
+
+#[tokio::test]
+async fn design_md_example_is_accepted() {
+    let server = start(test_config(), sine_work(256, None)).await;
+    // DESIGN.md's "The simulation request" example, copied verbatim.
+    let body = r#"{
+  "preset": "zheng2024-outer-2100",
+  "bearing": {"designation": "UER204"},
+  "operating": {"shaft_speed_rpm": 2100, "radial_load_n": 12000, "load_angle_deg": 270},
+  "fault": {
+    "location": "outer",
+    "angle_deg": 270,
+    "depth_mm": 0.1,
+    "profile": "ramp",
+    "size": {"law": "constant", "size_mm": 0.3},
+    "impact": {"model": "none", "restitution": 0.6}
+  },
+  "dynamics": {"rotor_mass_kg": 1.5, "support_damping_n_s_per_m": 1850,
+               "contact_damping_s": 2.5e-6, "unbalance_kg_m": 0.0},
+  "solver": {"time_step_s": 1e-6, "beta": 0.25, "gamma": 0.5},
+  "output": {"duration_s": 1.0, "settle_s": 0.05, "sample_rate_hz": 25600,
+             "channels": ["accel_x", "accel_y"], "noise_rms": 0.0, "slip": 0.0},
+  "seed": 0
+}"#;
+    let (code, job) = post_raw(&server, "/v1/simulations", body.as_bytes().to_vec()).await;
+    assert_eq!(code, 202, "{job}");
+    let output = &job["request"]["output"];
+    assert_eq!(output["noise_rms_m_s2"], 0.0, "{job}");
+    assert_eq!(job["request"]["fault"]["impact"], json!({"model": "none", "restitution": 0.6}), "{job}");
+    server.shutdown().await;
+}

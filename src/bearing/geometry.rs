@@ -1,5 +1,6 @@
 //! Bearing geometry in SI units, with the validation every simulation relies on.
 
+use crate::validation::number;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -91,20 +92,32 @@ impl Geometry {
         let d = self.ball_diameter_m;
         let dm = self.pitch_diameter_m;
         if !(d.is_finite() && d > 0.0) {
-            out.push(GeometryError::new("ball_diameter_mm", format!("{} mm must be a positive number", d * 1e3)));
+            out.push(GeometryError::new(
+                "ball_diameter_mm",
+                format!("{} mm must be a positive number", number(d * 1e3)),
+            ));
         } else if d > 0.2 {
-            out.push(GeometryError::new("ball_diameter_mm", format!("{} mm exceeds the limit of 200 mm", d * 1e3)));
+            out.push(GeometryError::new(
+                "ball_diameter_mm",
+                format!("{} mm exceeds the limit of 200 mm", number(d * 1e3)),
+            ));
         }
         if !(dm.is_finite() && dm > 0.0) {
-            out.push(GeometryError::new("pitch_diameter_mm", format!("{} mm must be a positive number", dm * 1e3)));
+            out.push(GeometryError::new(
+                "pitch_diameter_mm",
+                format!("{} mm must be a positive number", number(dm * 1e3)),
+            ));
         } else if dm > 2.0 {
-            out.push(GeometryError::new("pitch_diameter_mm", format!("{} mm exceeds the limit of 2000 mm", dm * 1e3)));
+            out.push(GeometryError::new(
+                "pitch_diameter_mm",
+                format!("{} mm exceeds the limit of 2000 mm", number(dm * 1e3)),
+            ));
         }
         if d.is_finite() && d > 0.0 && dm.is_finite() && dm > 0.0 {
             if d >= dm {
                 out.push(GeometryError::new(
                     "ball_diameter_mm",
-                    format!("{} mm must be smaller than the pitch diameter {} mm", d * 1e3, dm * 1e3),
+                    format!("{} mm must be smaller than the pitch diameter {} mm", number(d * 1e3), number(dm * 1e3)),
                 ));
             } else if self.balls >= 3 {
                 // Adjacent ball centres are 2 (d_m/2) sin(pi/Z) apart; the balls must not overlap.
@@ -115,8 +128,8 @@ impl Geometry {
                         format!(
                             "{} balls of {} mm do not fit on a {} mm pitch circle (centre spacing {:.3} mm)",
                             self.balls,
-                            d * 1e3,
-                            dm * 1e3,
+                            number(d * 1e3),
+                            number(dm * 1e3),
                             spacing * 1e3
                         ),
                     ));
@@ -125,7 +138,7 @@ impl Geometry {
         }
         let psi = self.contact_angle_rad.to_degrees();
         if !(psi.is_finite() && (0.0..45.0).contains(&psi)) {
-            out.push(GeometryError::new("contact_angle_deg", format!("{psi} deg must lie in [0, 45)")));
+            out.push(GeometryError::new("contact_angle_deg", format!("{} deg must lie in [0, 45)", number(psi))));
         }
         for (field, f) in [
             ("inner_groove_conformity", self.inner_groove_conformity),
@@ -134,17 +147,17 @@ impl Geometry {
             if !(f.is_finite() && f > 0.5 && f <= 0.6) {
                 out.push(GeometryError::new(
                     field,
-                    format!("{f} must lie in (0.5, 0.6]: the groove radius must exceed the ball radius"),
+                    format!("{} must lie in (0.5, 0.6]: the groove radius must exceed the ball radius", number(f)),
                 ));
             }
         }
         let c = self.clearance_m;
         if !(c.is_finite() && c >= 0.0) {
-            out.push(GeometryError::new("clearance_um", format!("{} um must be zero or positive", c * 1e6)));
+            out.push(GeometryError::new("clearance_um", format!("{} um must be zero or positive", number(c * 1e6))));
         } else if d.is_finite() && d > 0.0 && c > 0.05 * d {
             out.push(GeometryError::new(
                 "clearance_um",
-                format!("{} um exceeds 5 % of the ball diameter ({} um)", c * 1e6, 0.05 * d * 1e6),
+                format!("{} um exceeds 5 % of the ball diameter ({} um)", number(c * 1e6), number(0.05 * d * 1e6)),
             ));
         }
         out

@@ -3,7 +3,7 @@
 
 use super::catalog::{self, CatalogEntry};
 use super::geometry::{DEFAULT_CLEARANCE_M, DEFAULT_GROOVE_CONFORMITY, ElementKind, Geometry};
-use crate::validation::{FieldError, FieldErrors};
+use crate::validation::{FieldError, FieldErrors, quote};
 use serde::{Deserialize, Serialize};
 
 /// An explicit bearing geometry in engineering units (the unit is in each field name).
@@ -219,7 +219,7 @@ impl BearingSpec {
 fn unknown_designation(name: &str) -> Vec<FieldError> {
     vec![FieldError {
         pointer: "/designation".into(),
-        message: format!("unknown bearing designation {name:?}; GET /v1/bearings lists the catalog"),
+        message: format!("unknown bearing designation {}; GET /v1/bearings lists the catalog", quote(name)),
     }]
 }
 

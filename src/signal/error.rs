@@ -2,6 +2,7 @@
 //! carries the numbers, so the service can answer with a problem that points at the field.
 
 use crate::bearing::GeometryError;
+use crate::validation::{listing, number, quote, with_unit};
 
 /// Which part of a request a [`SignalError`] is about, so the caller can build a pointer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -20,7 +21,10 @@ pub enum ErrorScope {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SignalError {
     /// A numeric parameter outside its allowed range.
-    #[error("{parameter}: {value} {unit} is outside the allowed range [{min}, {max}] {unit}")]
+    #[error(
+        "{parameter}: {} is outside the allowed range [{}, {}]{}",
+        with_unit(*value, unit), number(*min), number(*max), if unit.is_empty() { String::new() } else { format!(" {unit}") }
+    )]
     OutOfRange {
         /// Parameter name as spelled in the request.
         parameter: &'static str,
@@ -34,7 +38,7 @@ pub enum SignalError {
         unit: &'static str,
     },
     /// A numeric parameter that is NaN or infinite.
-    #[error("{parameter} must be a finite number, got {value}")]
+    #[error("{parameter} must be a finite number, got {}", number(*value))]
     NotFinite {
         /// Parameter name as spelled in the request.
         parameter: &'static str,
@@ -50,13 +54,13 @@ pub enum SignalError {
         missing: &'static str,
     },
     /// The lower band edge is negative.
-    #[error("band_low_hz {low_hz} Hz must not be negative")]
+    #[error("band_low_hz {} Hz must not be negative", number(*low_hz))]
     BandNegative {
         /// Lower edge (Hz).
         low_hz: f64,
     },
     /// The lower band edge is not below the upper one.
-    #[error("band_low_hz {low_hz} Hz must be below band_high_hz {high_hz} Hz")]
+    #[error("band_low_hz {} Hz must be below band_high_hz {} Hz", number(*low_hz), number(*high_hz))]
     BandInverted {
         /// Lower edge (Hz).
         low_hz: f64,
@@ -64,7 +68,7 @@ pub enum SignalError {
         high_hz: f64,
     },
     /// The upper band edge is above the Nyquist frequency.
-    #[error("band_high_hz {high_hz} Hz is above the Nyquist frequency {nyquist_hz} Hz of this signal")]
+    #[error("band_high_hz {} Hz is above the Nyquist frequency {} Hz of this signal", number(*high_hz), number(*nyquist_hz))]
     BandAboveNyquist {
         /// Upper edge (Hz).
         high_hz: f64,
@@ -73,7 +77,8 @@ pub enum SignalError {
     },
     /// The band is narrower than one frequency bin of the record.
     #[error(
-        "band {low_hz}-{high_hz} Hz is {width_hz} Hz wide, narrower than the record's resolution {resolution_hz} Hz"
+        "band {}-{} Hz is {} Hz wide, narrower than the record's resolution {} Hz",
+        number(*low_hz), number(*high_hz), number(*width_hz), number(*resolution_hz)
     )]
     BandNarrowerThanResolution {
         /// Lower edge (Hz).
@@ -86,7 +91,7 @@ pub enum SignalError {
         resolution_hz: f64,
     },
     /// The spectrum's frequency limit is above the Nyquist frequency.
-    #[error("max_hz {max_hz} Hz is above the Nyquist frequency {nyquist_hz} Hz of this signal")]
+    #[error("max_hz {} Hz is above the Nyquist frequency {} Hz of this signal", number(*max_hz), number(*nyquist_hz))]
     MaxHzAboveNyquist {
         /// The limit given (Hz).
         max_hz: f64,
@@ -94,7 +99,7 @@ pub enum SignalError {
         nyquist_hz: f64,
     },
     /// The spectrum's frequency limit is below one bin.
-    #[error("max_hz {max_hz} Hz is below the spectrum's resolution {resolution_hz} Hz")]
+    #[error("max_hz {} Hz is below the spectrum's resolution {} Hz", number(*max_hz), number(*resolution_hz))]
     MaxHzBelowResolution {
         /// The limit given (Hz).
         max_hz: f64,
@@ -140,15 +145,31 @@ pub enum SignalError {
         max_samples: usize,
     },
     /// A sample that is NaN or infinite.
-    #[error("sample {index} is not a finite number ({value})")]
+    #[error("sample {index} is not a finite number ({})", number(*value))]
     NonFiniteSample {
         /// Zero-based index of the sample.
         index: usize,
         /// Its value.
         value: f64,
     },
+    /// A finite sample whose conversion to SI overflows f64 (e.g. 1e308 g).
+    #[error(
+        "sample {index} ({} {unit}) overflows when converted to SI (x {}): the result exceeds the largest \
+         finite number, about 1.8e308",
+        number(*value), number(*factor)
+    )]
+    ConversionOverflow {
+        /// Zero-based index of the sample.
+        index: usize,
+        /// Its raw value.
+        value: f64,
+        /// The declared unit.
+        unit: &'static str,
+        /// The factor applied (scale times the unit's factor).
+        factor: f64,
+    },
     /// A signal that never changes: there is no vibration to analyse.
-    #[error("the signal is constant ({value} m/s^2): there is no vibration to analyse")]
+    #[error("the signal is constant ({} m/s^2): there is no vibration to analyse", number(*value))]
     ConstantSignal {
         /// The constant value (m/s^2).
         value: f64,
@@ -158,13 +179,13 @@ pub enum SignalError {
     Geometry(GeometryError),
 
     /// A format name that is not one of csv, wav, mat, json.
-    #[error("unknown recording format {name:?}: expected csv, wav, mat or json")]
+    #[error("unknown recording format {}: expected csv, wav, mat or json", quote(name))]
     UnknownFormat {
         /// The name given.
         name: String,
     },
     /// A unit name that is not known.
-    #[error("unknown unit {unit:?}: expected one of {}", super::recording::Unit::NAMES.join(", "))]
+    #[error("unknown unit {}: expected one of {}", quote(unit), super::recording::Unit::NAMES.join(", "))]
     UnknownUnit {
         /// The name given.
         unit: String,
@@ -202,7 +223,7 @@ pub enum SignalError {
         message: String,
     },
     /// A column or channel that does not exist.
-    #[error("{format}: column {requested} does not exist; available: {}", .available.join(", "))]
+    #[error("{format}: column {requested} does not exist; available: {}", listing(.available))]
     ColumnMissing {
         /// Format name.
         format: &'static str,
@@ -212,7 +233,7 @@ pub enum SignalError {
         available: Vec<String>,
     },
     /// Several columns or channels and none chosen.
-    #[error("{format}: the input has {} columns ({}); choose one with `column`", .available.len(), .available.join(", "))]
+    #[error("{format}: the input has {} columns ({}); choose one with `column`", .available.len(), listing(.available))]
     ColumnRequired {
         /// Format name.
         format: &'static str,
@@ -220,7 +241,7 @@ pub enum SignalError {
         available: Vec<String>,
     },
     /// A MATLAB variable that is not in the file.
-    #[error("MAT: no variable {name:?}; the file holds: {}", .available.join(", "))]
+    #[error("MAT: no variable {}; the file holds: {}", quote(name), listing(.available))]
     VariableMissing {
         /// The name asked for.
         name: String,
@@ -228,13 +249,13 @@ pub enum SignalError {
         available: Vec<String>,
     },
     /// Several candidate variables and none chosen.
-    #[error("MAT: choose a variable with `variable`; the file holds: {}", .available.join(", "))]
+    #[error("MAT: choose a variable with `variable`; the file holds: {}", listing(.available))]
     VariableRequired {
         /// The variables the file holds, with their class and size.
         available: Vec<String>,
     },
     /// A variable of a class that holds no samples (struct, cell, char, sparse, object, complex).
-    #[error("MAT: variable {name:?} is a {class}, not a numeric vector{}", if .class == "struct" { " (struct variables are not read: save the field as its own variable)" } else { "" })]
+    #[error("MAT: variable {} is a {class}, not a numeric vector{}", quote(name), if .class == "struct" { " (struct variables are not read: save the field as its own variable)" } else { "" })]
     VariableUnsupported {
         /// The variable's name.
         name: String,
@@ -242,7 +263,7 @@ pub enum SignalError {
         class: String,
     },
     /// A numeric variable that is a matrix, not a vector.
-    #[error("MAT: variable {name:?} is {}, not a vector", .dims.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(" x "))]
+    #[error("MAT: variable {} is {}, not a vector", quote(name), .dims.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(" x "))]
     VariableNotVector {
         /// The variable's name.
         name: String,
@@ -256,7 +277,7 @@ pub enum SignalError {
         format: &'static str,
     },
     /// The declared sample rate disagrees with the file's.
-    #[error("sample_rate_hz {declared_hz} Hz contradicts the file's {file_hz} Hz")]
+    #[error("sample_rate_hz {} Hz contradicts the file's {} Hz", number(*declared_hz), number(*file_hz))]
     SampleRateContradicts {
         /// The rate the caller declared (Hz).
         declared_hz: f64,
@@ -287,7 +308,11 @@ impl SignalError {
             MaxHzAboveNyquist { .. } | MaxHzBelowResolution { .. } => "max_hz",
             WelchSegmentTooLong { .. } | WelchSegmentTooShort { .. } | WelchWithEnvelope => "welch_segment",
             WelchOverlapWithoutSegment => "welch_overlap",
-            TooShort { .. } | TooLong { .. } | NonFiniteSample { .. } | ConstantSignal { .. } => "samples",
+            TooShort { .. }
+            | TooLong { .. }
+            | NonFiniteSample { .. }
+            | ConversionOverflow { .. }
+            | ConstantSignal { .. } => "samples",
             Geometry(e) => e.field,
             UnknownFormat { .. } => "format",
             UnknownUnit { .. } => "unit",
@@ -325,7 +350,11 @@ impl SignalError {
             | WelchSegmentTooShort { .. }
             | WelchOverlapWithoutSegment
             | WelchWithEnvelope => ErrorScope::Options,
-            TooShort { .. } | TooLong { .. } | NonFiniteSample { .. } | ConstantSignal { .. } => ErrorScope::Input,
+            TooShort { .. }
+            | TooLong { .. }
+            | NonFiniteSample { .. }
+            | ConversionOverflow { .. }
+            | ConstantSignal { .. } => ErrorScope::Input,
             Geometry(_) => ErrorScope::Bearing,
             _ => ErrorScope::Recording,
         }

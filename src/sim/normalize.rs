@@ -10,7 +10,7 @@ use super::request::{
 };
 use crate::bearing::{BearingSpec, ElementKind, FaultFrequencies, GeometrySpec, ResolvedBearing};
 use crate::model::ModelError;
-use crate::validation::{FieldError, FieldErrors};
+use crate::validation::{FieldError, FieldErrors, number, quote};
 use serde_json::Value;
 
 /// Cost and size limits a request must respect (the service loads them from its config).
@@ -257,8 +257,27 @@ mod defaults {
 
 /// Applies the preset, fills every default and validates; all problems are reported together.
 pub fn normalize(request: &SimulationRequest, limits: &Limits) -> Result<Simulation, Vec<FieldError>> {
-    let merged = apply_preset(request)?;
     let mut errors = FieldErrors::new();
+    // An oversized list is refused before anything walks or copies it (the preset merge would
+    // copy it into a JSON tree); the rest of the request is still checked.
+    let bounded;
+    let request = match request.output.as_ref().and_then(|o| o.channels.as_ref()) {
+        Some(channels) if channels.len() > limits.max_channels => {
+            errors.push("/output/channels", too_many_channels(channels.len(), limits));
+            bounded = without_channels(request);
+            &bounded
+        }
+        _ => request,
+    };
+    let merged = match apply_preset(request) {
+        Ok(merged) => merged,
+        Err(preset_errors) => {
+            for e in preset_errors {
+                errors.push(e.pointer, e.message);
+            }
+            return Err(errors.into_vec());
+        }
+    };
     let mut filled = SimulationRequest { preset: merged.preset.clone(), ..SimulationRequest::default() };
 
     let bearing_spec = merged.bearing.clone().unwrap_or_default();
@@ -345,6 +364,33 @@ pub fn normalize(request: &SimulationRequest, limits: &Limits) -> Result<Simulat
     }
 }
 
+fn too_many_channels(count: usize, limits: &Limits) -> String {
+    format!("{count} channels exceed the limit of {} (limits.max_channels)", limits.max_channels)
+}
+
+/// The request without its output channels (the defaults stand in while the rest is checked),
+/// built field by field so the oversized list is never copied.
+fn without_channels(request: &SimulationRequest) -> SimulationRequest {
+    let output = request.output.as_ref().map(|o| OutputSpec {
+        duration_s: o.duration_s,
+        settle_s: o.settle_s,
+        sample_rate_hz: o.sample_rate_hz,
+        channels: None,
+        noise_rms_m_s2: o.noise_rms_m_s2,
+        slip: o.slip,
+    });
+    SimulationRequest {
+        preset: request.preset.clone(),
+        bearing: request.bearing.clone(),
+        operating: request.operating.clone(),
+        fault: request.fault.clone(),
+        dynamics: request.dynamics.clone(),
+        solver: request.solver.clone(),
+        output,
+        seed: request.seed,
+    }
+}
+
 /// Where in the request a model-level refusal points (the model knows SI names, not pointers).
 fn model_error_to_field(e: &SimError) -> FieldError {
     let pointer = match e {
@@ -373,7 +419,7 @@ fn apply_preset(request: &SimulationRequest) -> Result<SimulationRequest, Vec<Fi
     let Some(preset) = presets::get(name) else {
         return Err(vec![FieldError {
             pointer: "/preset".into(),
-            message: format!("unknown preset {name:?}; known: {}", presets::names().join(", ")),
+            message: format!("unknown preset {}; known: {}", quote(name), presets::names().join(", ")),
         }]);
     };
     let internal = |what: &str| {
@@ -448,7 +494,7 @@ fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldE
             if r.is_finite() && r <= 0.0 {
                 errors.push(
                     "/fault/ramp_fraction",
-                    format!("{r} must be greater than 0 (use profile `rect` for square edges)"),
+                    format!("{} must be greater than 0 (use profile `rect` for square edges)", number(r)),
                 );
             } else {
                 errors.check_range("/fault/ramp_fraction", r, 0.0, 0.5, "");
@@ -468,24 +514,22 @@ fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldE
     let (restitution, edge_k) = match model {
         ImpactModel::Edge => {
             let e = impact_spec.restitution.unwrap_or(defaults::RESTITUTION);
-            if e.is_finite() && e <= 0.0 {
-                errors.push("/fault/impact/restitution", format!("{e} must be greater than 0"));
-            } else {
-                errors.check_range("/fault/impact/restitution", e, 0.0, 1.0, "");
-            }
+            check_restitution(errors, e);
             if let Some(k) = impact_spec.edge_stiffness_n_per_m1_5 {
                 errors.check_range("/fault/impact/edge_stiffness_n_per_m1_5", k, 1e6, 1e14, "N/m^1.5");
             }
             (Some(e), impact_spec.edge_stiffness_n_per_m1_5)
         }
         ImpactModel::None => {
-            if impact_spec.restitution.is_some() {
-                errors.push("/fault/impact/restitution", "applies to impact model `edge` only");
+            // DESIGN.md's own example gives `restitution` with `none`: a parameter of `edge`,
+            // checked and carried (so switching the model keeps it) but without effect here.
+            if let Some(e) = impact_spec.restitution {
+                check_restitution(errors, e);
             }
             if impact_spec.edge_stiffness_n_per_m1_5.is_some() {
                 errors.push("/fault/impact/edge_stiffness_n_per_m1_5", "applies to impact model `edge` only");
             }
-            (None, None)
+            (impact_spec.restitution, None)
         }
     };
 
@@ -496,7 +540,12 @@ fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldE
         profile,
         ramp_fraction: ramp_fraction.unwrap_or(0.0),
         size,
-        impact: Impact { model, restitution: restitution.unwrap_or(0.0), edge_stiffness_n_per_m1_5: edge_k },
+        impact: Impact {
+            model,
+            // Carried in the request with `none`, but the run has no use for it.
+            restitution: if model == ImpactModel::Edge { restitution.unwrap_or(0.0) } else { 0.0 },
+            edge_stiffness_n_per_m1_5: edge_k,
+        },
     };
     let filled = FaultSpec {
         location: Some(location),
@@ -510,20 +559,32 @@ fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldE
     (Some(fault), filled)
 }
 
+/// Checks a coefficient of restitution against (0, 1].
+fn check_restitution(errors: &mut FieldErrors, e: f64) {
+    if e.is_finite() && e <= 0.0 {
+        errors.push("/fault/impact/restitution", format!("{} must be greater than 0", number(e)));
+    } else {
+        errors.check_range("/fault/impact/restitution", e, 0.0, 1.0, "");
+    }
+}
+
 /// Checks one defect length (mm) against (0, 0.5 D].
 fn check_size_mm(errors: &mut FieldErrors, pointer: &str, size_mm: f64, ball_diameter_m: Option<f64>) {
     let limit_mm = ball_diameter_m.map(|d| 0.5 * d * 1e3).unwrap_or(f64::INFINITY);
     if !size_mm.is_finite() {
-        errors.push(pointer, format!("must be a finite number, got {size_mm}"));
+        errors.push(pointer, format!("must be a finite number, got {}", number(size_mm)));
     } else if size_mm <= 0.0 {
-        errors
-            .push(pointer, format!("{size_mm} mm must be greater than 0 (a healthy bearing is fault.location `none`)"));
+        errors.push(
+            pointer,
+            format!("{} mm must be greater than 0 (a healthy bearing is fault.location `none`)", number(size_mm)),
+        );
     } else if size_mm > limit_mm {
         errors.push(
             pointer,
             format!(
-                "{size_mm} mm exceeds half the ball diameter ({limit_mm:.3} mm): no longer an early fault, \
-                 and the ball's sink depth is undefined past D"
+                "{} mm exceeds half the ball diameter ({limit_mm:.3} mm): no longer an early fault, \
+                 and the ball's sink depth is undefined past D",
+                number(size_mm)
             ),
         );
     }
@@ -541,7 +602,11 @@ fn fill_size(spec: SizeSpec, ball_diameter_m: Option<f64>, errors: &mut FieldErr
             if to_mm < from_mm {
                 errors.push(
                     "/fault/size/to_mm",
-                    format!("{to_mm} mm is smaller than from_mm {from_mm} mm: a fault never shrinks"),
+                    format!(
+                        "{} mm is smaller than from_mm {} mm: a fault never shrinks",
+                        number(to_mm),
+                        number(from_mm)
+                    ),
                 );
             }
             (SizeConfig::Linear { from_m: from_mm * 1e-3, to_m: to_mm * 1e-3 }, SizeSpec::Linear { from_mm, to_mm })
@@ -553,7 +618,7 @@ fn fill_size(spec: SizeSpec, ball_diameter_m: Option<f64>, errors: &mut FieldErr
             if !(stages_mm[0] < stages_mm[1] && stages_mm[1] < stages_mm[2]) {
                 errors.push(
                     "/fault/size/stages_mm",
-                    format!("boundaries {stages_mm:?} mm must increase strictly: a < b < end"),
+                    format!("boundaries [{}] mm must increase strictly: a < b < end", stages_mm.map(number).join(", ")),
                 );
             }
             let durations = stage_durations_s.unwrap_or(defaults::STAGE_DURATIONS_S);
@@ -562,7 +627,7 @@ fn fill_size(spec: SizeSpec, ball_diameter_m: Option<f64>, errors: &mut FieldErr
             }
             let exponent = growth_exponent.unwrap_or(defaults::GROWTH_EXPONENT);
             if exponent.is_finite() && exponent <= 1.0 {
-                errors.push("/fault/size/growth_exponent", format!("{exponent} must be greater than 1"));
+                errors.push("/fault/size/growth_exponent", format!("{} must be greater than 1", number(exponent)));
             } else {
                 errors.check_range("/fault/size/growth_exponent", exponent, 1.0, 10.0, "");
             }
@@ -572,7 +637,7 @@ fn fill_size(spec: SizeSpec, ball_diameter_m: Option<f64>, errors: &mut FieldErr
             if !(initial.is_finite() && initial > 0.0 && initial < stages_mm[0]) {
                 errors.push(
                     "/fault/size/initial_mm",
-                    format!("{initial} mm must lie in (0, a) with a = {} mm", stages_mm[0]),
+                    format!("{} mm must lie in (0, a) with a = {} mm", number(initial), number(stages_mm[0])),
                 );
             }
             (
@@ -635,7 +700,11 @@ fn fill_solver(spec: SolverSpec, errors: &mut FieldErrors) -> (Integrator, f64, 
                 if beta.is_finite() && beta < beta_min - 1e-15 {
                     errors.push(
                         "/solver/beta",
-                        format!("{beta} is below {beta_min} = (gamma + 1/2)^2 / 4: the scheme would not be unconditionally stable"),
+                        format!(
+                            "{} is below {} = (gamma + 1/2)^2 / 4: the scheme would not be unconditionally stable",
+                            number(beta),
+                            number(beta_min)
+                        ),
                     );
                 } else {
                     errors.check_range("/solver/beta", beta, beta_min, 0.5, "");
@@ -680,14 +749,12 @@ fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (
     if channels.is_empty() {
         errors.push("/output/channels", "at least one channel is needed");
     } else if channels.len() > limits.max_channels {
-        errors.push(
-            "/output/channels",
-            format!("{} channels exceed the limit of {}", channels.len(), limits.max_channels),
-        );
-    }
-    for (i, c) in channels.iter().enumerate() {
-        if channels[..i].contains(c) {
-            errors.push(format!("/output/channels/{i}"), format!("{} is listed twice", c.name()));
+        errors.push("/output/channels", too_many_channels(channels.len(), limits));
+    } else {
+        for (i, c) in channels.iter().enumerate() {
+            if channels[..i].contains(c) {
+                errors.push(format!("/output/channels/{i}"), format!("{} is listed twice", c.name()));
+            }
         }
     }
     let noise = spec.noise_rms_m_s2.unwrap_or(0.0);
@@ -733,7 +800,7 @@ fn timing_for(output: &Output, dt_requested: f64, limits: &Limits, errors: &mut 
     if output_samples == 0 {
         errors.push(
             "/output/duration_s",
-            format!("{} s at {} Hz is less than one sample", output.duration_s, output.sample_rate_hz),
+            format!("{} s at {} Hz is less than one sample", number(output.duration_s), number(output.sample_rate_hz)),
         );
         return None;
     }
@@ -743,7 +810,9 @@ fn timing_for(output: &Output, dt_requested: f64, limits: &Limits, errors: &mut 
             format!(
                 "{internal_steps} internal steps ({} s + {} s settling at dt = {dt:.4e} s) exceed the limit of {} steps per job; \
                  shorten the signal or raise solver.time_step_s",
-                output.duration_s, output.settle_s, limits.max_internal_steps
+                number(output.duration_s),
+                number(output.settle_s),
+                limits.max_internal_steps
             ),
         );
         return None;
@@ -895,7 +964,11 @@ mod tests {
             pointers(r#"{"fault": {"location": "ball", "impact": {"model": "edge"}}}"#),
             ["/fault/impact/model"]
         );
-        assert_eq!(pointers(r#"{"fault": {"impact": {"restitution": 0.5}}}"#), ["/fault/impact/restitution"]);
+        assert_eq!(pointers(r#"{"fault": {"impact": {"restitution": 1.5}}}"#), ["/fault/impact/restitution"]);
+        assert_eq!(
+            pointers(r#"{"fault": {"impact": {"edge_stiffness_n_per_m1_5": 1e9}}}"#),
+            ["/fault/impact/edge_stiffness_n_per_m1_5"]
+        );
         assert_eq!(pointers(r#"{"fault": {"profile": "rect", "ramp_fraction": 0.2}}"#), ["/fault/ramp_fraction"]);
         assert_eq!(
             pointers(r#"{"fault": {"size": {"law": "linear", "from_mm": 0.5, "to_mm": 0.3}}}"#),
@@ -907,6 +980,73 @@ mod tests {
         );
         assert_eq!(pointers(r#"{"solver": {"scheme": "hht", "beta": 0.3}}"#), ["/solver/beta"]);
         assert_eq!(pointers(r#"{"output": {"channels": ["accel_y", "accel_y"]}}"#), ["/output/channels/1"]);
+    }
+
+    /// DESIGN.md's "The simulation request" example, copied verbatim.
+    const DESIGN_MD_EXAMPLE: &str = r#"{
+  "preset": "zheng2024-outer-2100",
+  "bearing": {"designation": "UER204"},
+  "operating": {"shaft_speed_rpm": 2100, "radial_load_n": 12000, "load_angle_deg": 270},
+  "fault": {
+    "location": "outer",
+    "angle_deg": 270,
+    "depth_mm": 0.1,
+    "profile": "ramp",
+    "size": {"law": "constant", "size_mm": 0.3},
+    "impact": {"model": "none", "restitution": 0.6}
+  },
+  "dynamics": {"rotor_mass_kg": 1.5, "support_damping_n_s_per_m": 1850,
+               "contact_damping_s": 2.5e-6, "unbalance_kg_m": 0.0},
+  "solver": {"time_step_s": 1e-6, "beta": 0.25, "gamma": 0.5},
+  "output": {"duration_s": 1.0, "settle_s": 0.05, "sample_rate_hz": 25600,
+             "channels": ["accel_x", "accel_y"], "noise_rms": 0.0, "slip": 0.0},
+  "seed": 0
+}"#;
+
+    #[test]
+    fn design_md_example_is_accepted_and_is_the_default_case() {
+        let sim = norm(DESIGN_MD_EXAMPLE).unwrap();
+        // It spells out the defaults, so it runs what the empty request runs.
+        assert_eq!(sim.config, norm("{}").unwrap().config);
+        let json = serde_json::to_value(&sim.request).unwrap();
+        // `noise_rms` is read as, and echoed as, `noise_rms_m_s2`; restitution is carried with `none`.
+        assert_eq!(json.pointer("/output/noise_rms_m_s2"), Some(&serde_json::json!(0.0)));
+        assert!(json.pointer("/output/noise_rms").is_none(), "{json}");
+        assert_eq!(json.pointer("/fault/impact/restitution"), Some(&serde_json::json!(0.6)));
+        assert_eq!(json.pointer("/fault/impact/model"), Some(&serde_json::json!("none")));
+        let again = normalize(&sim.request, &Limits::default()).unwrap();
+        assert_eq!(again.request, sim.request);
+        let noisy = norm(r#"{"output": {"noise_rms": 0.5}}"#).unwrap();
+        assert_eq!(noisy.config.output.noise_rms_m_s2, 0.5);
+    }
+
+    #[test]
+    fn an_oversized_channel_list_is_one_error_naming_the_limit() {
+        let channels = vec![Channel::AccelX; 2_000_000];
+        for preset in [None, Some("zheng2024-inner-2400".to_string())] {
+            let req = SimulationRequest {
+                preset,
+                output: Some(OutputSpec { channels: Some(channels.clone()), ..OutputSpec::default() }),
+                operating: Some(OperatingSpec { shaft_speed_rpm: Some(0.0), ..OperatingSpec::default() }),
+                ..SimulationRequest::default()
+            };
+            let errs = normalize(&req, &Limits::default()).unwrap_err();
+            let at_channels: Vec<&FieldError> =
+                errs.iter().filter(|e| e.pointer.starts_with("/output/channels")).collect();
+            assert_eq!(at_channels.len(), 1, "{:?}", &errs[..errs.len().min(3)]);
+            assert_eq!(at_channels[0].pointer, "/output/channels");
+            assert!(
+                at_channels[0].message.contains("2000000 channels")
+                    && at_channels[0].message.contains("limits.max_channels")
+            );
+            // The rest of the request is still checked.
+            assert!(errs.iter().any(|e| e.pointer == "/operating/shaft_speed_rpm"), "{errs:?}");
+        }
+        // Within the limit, each repeat is still named.
+        assert_eq!(
+            pointers(r#"{"output": {"channels": ["accel_x", "accel_x", "accel_x"]}}"#),
+            ["/output/channels/1", "/output/channels/2"]
+        );
     }
 
     #[test]

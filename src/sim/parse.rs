@@ -23,7 +23,8 @@ pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, FieldError> {
 /// The serde error without serde_json's "at line L column C" when the document is a single line,
 /// keeping the position when it helps (multi-line bodies).
 fn describe(e: &serde_json::Error) -> String {
-    let text = e.to_string();
+    // serde quotes the input (unknown fields and variants, strings of the wrong type) unbounded.
+    let text = crate::validation::shorten_quoted(&e.to_string());
     match e.classify() {
         serde_json::error::Category::Syntax | serde_json::error::Category::Eof => format!("malformed JSON: {text}"),
         _ => text,

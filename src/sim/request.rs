@@ -172,7 +172,8 @@ pub struct ImpactSpec {
     /// `none` (default) or `edge` (experimental).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model: Option<ImpactModel>,
-    /// Coefficient of restitution e in (0, 1] (the paper's R); default 0.6 (`edge` only).
+    /// Coefficient of restitution e in (0, 1] (the paper's R); default 0.6 with `edge`. A parameter
+    /// of `edge`: with `none` it is checked, kept in the normalized request, and has no effect.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub restitution: Option<f64>,
     /// Hertz constant of each edge contact (N/m^1.5); default half the raceway's (`edge` only).
@@ -313,7 +314,8 @@ pub struct OutputSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub channels: Option<Vec<Channel>>,
     /// RMS of white measurement noise added to the acceleration channels (m/s^2); default 0.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// `noise_rms` (DESIGN.md's spelling) is read as this field; the normalized request spells it out.
+    #[serde(default, alias = "noise_rms", skip_serializing_if = "Option::is_none")]
     pub noise_rms_m_s2: Option<f64>,
     /// Random jitter of each ball's angle as a fraction of the ball spacing (typically 0.01-0.02); default 0.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -8,7 +8,8 @@ use crate::http::problem::Problem;
 use crate::http::spectrum_params::{BandOrigin, SpectrumParams, validate};
 use crate::http::state::AppState;
 use crate::http::views::SimulationSpectrum;
-use crate::signal::recording::{Column, DecodeOptions, Format, Unit, decode};
+use crate::signal::analysis::MAX_ANALYSIS_SAMPLES;
+use crate::signal::recording::{Column, DecodeOptions, Format, Unit, decode, from_samples};
 use crate::signal::{Analysis, AnalysisOptions, ErrorScope, SignalError, SpectrumKind, analyze, analyze_recording};
 use crate::sim::SimulationRequest;
 use crate::store::{JobStatus, read_channel};
@@ -136,7 +137,8 @@ pub async fn get_spectrum(
 #[schema(example = json!({"samples": [0.12, -0.03, 0.4], "sample_rate_hz": 12000, "unit": "g",
     "bearing": {"designation": "6205-2RS JEM"}, "shaft_speed_rpm": 1797, "band_hz": [2000, 5000]}))]
 pub struct AnalysisRequest {
-    /// The samples, in `unit`, at `sample_rate_hz`.
+    /// The samples, in `unit`, at `sample_rate_hz`; at most limits.max_upload_samples.
+    #[serde(deserialize_with = "bounded_samples")]
     pub samples: Vec<f64>,
     /// Sample rate (Hz).
     pub sample_rate_hz: f64,
@@ -153,6 +155,31 @@ pub struct AnalysisRequest {
     /// Further analysis options (spectrum kind, window, harmonics, ...); `band_hz` sets their band.
     #[serde(default)]
     pub options: Option<AnalysisOptions>,
+}
+
+/// The `samples` array, refused as soon as it passes what any analysis accepts, so parsing
+/// never holds more than that many values (the configured limit is checked after parsing).
+fn bounded_samples<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<Vec<f64>, D::Error> {
+    struct Bounded;
+    impl<'de> serde::de::Visitor<'de> for Bounded {
+        type Value = Vec<f64>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "an array of at most {MAX_ANALYSIS_SAMPLES} numbers")
+        }
+        fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<f64>, A::Error> {
+            let mut values = Vec::new();
+            while let Some(v) = seq.next_element::<f64>()? {
+                if values.len() == MAX_ANALYSIS_SAMPLES {
+                    return Err(serde::de::Error::custom(format!(
+                        "more than {MAX_ANALYSIS_SAMPLES} samples: above what one analysis accepts"
+                    )));
+                }
+                values.push(v);
+            }
+            Ok(values)
+        }
+    }
+    deserializer.deserialize_seq(Bounded)
 }
 
 /// Query of a raw upload to `POST /v1/analyses` (CSV, WAV or MAT v5 body).
@@ -260,16 +287,13 @@ async fn analyse_json(app: &AppState, body: &[u8]) -> Result<Analysis, ApiError>
     let outcome: Outcome = app
         .analyses()
         .run(move |planner| {
-            // `decode` owns the unit conversion (and the differentiation of velocity); it reads bytes.
-            let bytes = serde_json::to_vec(&samples)
-                .map_err(|e| (SignalError::Json { message: e.to_string() }, Some("/samples".to_string())))?;
-            drop(samples);
+            // The recording layer owns the unit conversion (and the differentiation of velocity);
+            // it converts the parsed samples in place, without a text round trip.
             let decode_options = DecodeOptions { sample_rate_hz: Some(rate), max_samples, ..DecodeOptions::new(unit) };
-            let recording = decode(&bytes, Format::Json, &decode_options).map_err(|e| {
+            let recording = from_samples(samples, &decode_options).map_err(|e| {
                 let p = json_pointer(&e, band_given);
                 (e, p)
             })?;
-            drop(bytes);
             analyze_recording(&recording, &bearing.geometry, rpm, &options, planner).map_err(|e| {
                 let p = json_pointer(&e, band_given);
                 (e, p)

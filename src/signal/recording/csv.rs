@@ -7,6 +7,7 @@
 
 use super::{Column, DecodeOptions, RawSignal};
 use crate::signal::error::SignalError;
+use crate::validation::{cut, quote};
 
 #[derive(Clone, Copy, PartialEq)]
 enum Delimiter {
@@ -69,11 +70,7 @@ pub(crate) fn decode(bytes: &[u8], options: &DecodeOptions) -> Result<RawSignal,
         Some(Column::Name(name)) => match header.as_ref().and_then(|h| h.iter().position(|n| n == name)) {
             Some(i) => i,
             None => {
-                return Err(SignalError::ColumnMissing {
-                    format: "CSV",
-                    requested: format!("{name:?}"),
-                    available: names,
-                });
+                return Err(SignalError::ColumnMissing { format: "CSV", requested: quote(name), available: names });
             }
         },
         Some(c) => {
@@ -83,7 +80,7 @@ pub(crate) fn decode(bytes: &[u8], options: &DecodeOptions) -> Result<RawSignal,
         None => return Err(SignalError::ColumnRequired { format: "CSV", available: names }),
     };
     let source = match &header {
-        Some(h) => format!("column {index} ({})", h[index]),
+        Some(h) => format!("column {index} ({})", cut(&h[index])),
         None => format!("column {index}"),
     };
     let mut values = Vec::new();
@@ -99,12 +96,12 @@ pub(crate) fn decode(bytes: &[u8], options: &DecodeOptions) -> Result<RawSignal,
         let field = fields[index];
         let value = parse_number(field, delimiter).ok_or_else(|| SignalError::Csv {
             line: line_no,
-            message: format!("column {index}: {field:?} is not a number"),
+            message: format!("column {index}: {} is not a number", quote(field)),
         })?;
         if !value.is_finite() {
             return Err(SignalError::Csv {
                 line: line_no,
-                message: format!("column {index}: {field:?} is not a finite number"),
+                message: format!("column {index}: {} is not a finite number", quote(field)),
             });
         }
         if values.len() >= options.max_samples {

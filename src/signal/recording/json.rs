@@ -4,6 +4,7 @@
 
 use super::{Column, DecodeOptions, RawSignal};
 use crate::signal::error::SignalError;
+use crate::validation::quote;
 use serde_json::Value;
 
 fn json_error(e: serde_json::Error) -> SignalError {
@@ -19,6 +20,17 @@ fn too_many(samples: usize, options: &DecodeOptions) -> Result<(), SignalError> 
         });
     }
     Ok(())
+}
+
+/// A JSON value as an error names it: strings quoted and cut, containers by kind only (their
+/// text could be as long as the body).
+fn describe(value: &Value) -> String {
+    match value {
+        Value::String(s) => format!("the string {}", quote(s)),
+        Value::Array(a) => format!("an array of {} items", a.len()),
+        Value::Object(o) => format!("an object of {} members", o.len()),
+        other => other.to_string(),
+    }
 }
 
 /// Decodes the chosen series.
@@ -86,7 +98,9 @@ fn decode_object(body: &[u8], options: &DecodeOptions) -> Result<RawSignal, Sign
     let file_sample_rate_hz = match object.get("sample_rate_hz") {
         Some(Value::Number(n)) => n.as_f64(),
         Some(other) => {
-            return Err(SignalError::Json { message: format!("sample_rate_hz must be a number, got {other}") });
+            return Err(SignalError::Json {
+                message: format!("sample_rate_hz must be a number, got {}", describe(other)),
+            });
         }
         None => None,
     };
@@ -108,13 +122,13 @@ fn decode_object(body: &[u8], options: &DecodeOptions) -> Result<RawSignal, Sign
     let key = match wanted {
         Some(name) if series.iter().any(|k| **k == name) => name,
         Some(name) => {
-            return Err(SignalError::ColumnMissing { format: "JSON", requested: format!("{name:?}"), available });
+            return Err(SignalError::ColumnMissing { format: "JSON", requested: quote(&name), available });
         }
         None if series.len() == 1 => series[0].clone(),
         None => return Err(SignalError::ColumnRequired { format: "JSON", available }),
     };
     let Some(Value::Array(items)) = object.get(&key) else {
-        return Err(SignalError::Json { message: format!("{key:?} is not an array") });
+        return Err(SignalError::Json { message: format!("{} is not an array", quote(&key)) });
     };
     too_many(items.len(), options)?;
     let mut values = Vec::with_capacity(items.len());
@@ -122,11 +136,13 @@ fn decode_object(body: &[u8], options: &DecodeOptions) -> Result<RawSignal, Sign
         match item.as_f64() {
             Some(v) => values.push(v),
             None => {
-                return Err(SignalError::Json { message: format!("{key:?}[{i}] is {item}, not a number") });
+                return Err(SignalError::Json {
+                    message: format!("{}[{i}] is {}, not a number", quote(&key), describe(item)),
+                });
             }
         }
     }
-    Ok(RawSignal { values, file_sample_rate_hz, source: format!("member {key:?}") })
+    Ok(RawSignal { values, file_sample_rate_hz, source: format!("member {}", quote(&key)) })
 }
 
 #[cfg(test)]

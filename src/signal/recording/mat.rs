@@ -10,6 +10,7 @@
 
 use super::{DecodeOptions, RawSignal};
 use crate::signal::error::SignalError;
+use crate::validation::quote;
 use flate2::read::ZlibDecoder;
 use serde::Serialize;
 use std::io::Read;
@@ -267,13 +268,18 @@ fn read_values(bytes: &[u8], little: bool, entry: &Entry<'_>, max_samples: usize
     let payload: &[u8] = if entry.compressed {
         if entry.inflated_size > limit {
             return Err(mat_error(format!(
-                "variable {:?} claims {} bytes for {elements} elements",
-                v.name, entry.inflated_size
+                "variable {} claims {} bytes for {elements} elements",
+                quote(&v.name),
+                entry.inflated_size
             )));
         }
         inflated = inflate(entry.payload, entry.inflated_size as u64 + 8, entry.offset)?;
         if inflated.len() < entry.inflated_size + 8 {
-            return Err(mat_error(format!("truncated compressed variable {:?} at byte {}", v.name, entry.offset)));
+            return Err(mat_error(format!(
+                "truncated compressed variable {} at byte {}",
+                quote(&v.name),
+                entry.offset
+            )));
         }
         &inflated[8..8 + entry.inflated_size]
     } else {
@@ -281,18 +287,18 @@ fn read_values(bytes: &[u8], little: bool, entry: &Entry<'_>, max_samples: usize
     };
     let (_, data_start) = matrix_header(payload, little, entry.offset)?;
     let r = Reader { data: payload, little };
-    let (typ, size, _, _) = r.tag(data_start, &format!("data of {:?}", v.name))?;
+    let (typ, size, _, _) = r.tag(data_start, &format!("data of {}", quote(&v.name)))?;
     let width = match typ {
         1 | 2 => 1,
         3 | 4 => 2,
         5..=7 => 4,
         9 | 12 | 13 => 8,
-        other => return Err(mat_error(format!("variable {:?} stores its data as type {other}", v.name))),
+        other => return Err(mat_error(format!("variable {} stores its data as type {other}", quote(&v.name)))),
     };
     if size != elements * width {
         return Err(mat_error(format!(
-            "variable {:?} holds {size} bytes of data for {elements} elements of {width} bytes",
-            v.name
+            "variable {} holds {size} bytes of data for {elements} elements of {width} bytes",
+            quote(&v.name)
         )));
     }
     // One-variable file for matfile: the original header, then this matrix uncompressed.
@@ -306,10 +312,10 @@ fn read_values(bytes: &[u8], little: bool, entry: &Entry<'_>, max_samples: usize
     // Everything matfile trusts was checked above; the guard only keeps a reader bug from
     // taking down the caller.
     let parsed = std::panic::catch_unwind(|| matfile::MatFile::parse(single.as_slice()))
-        .map_err(|_| mat_error(format!("variable {:?} could not be read (matfile failed)", v.name)))?
-        .map_err(|e| mat_error(format!("variable {:?} could not be read: {e}", v.name)))?;
+        .map_err(|_| mat_error(format!("variable {} could not be read (matfile failed)", quote(&v.name))))?
+        .map_err(|e| mat_error(format!("variable {} could not be read: {e}", quote(&v.name))))?;
     let array = parsed.arrays().first().ok_or_else(|| {
-        mat_error(format!("variable {:?} could not be read: its data type does not fit its class", v.name))
+        mat_error(format!("variable {} could not be read: its data type does not fit its class", quote(&v.name)))
     })?;
     use matfile::NumericData as N;
     let values: Vec<f64> = match array.data() {
@@ -325,7 +331,7 @@ fn read_values(bytes: &[u8], little: bool, entry: &Entry<'_>, max_samples: usize
         N::UInt64 { real, .. } => real.iter().map(|&x| x as f64).collect(),
     };
     if let Some(i) = values.iter().position(|x| !x.is_finite()) {
-        return Err(mat_error(format!("element {i} of {:?} is {}", v.name, values[i])));
+        return Err(mat_error(format!("element {i} of {} is {}", quote(&v.name), values[i])));
     }
     Ok(values)
 }

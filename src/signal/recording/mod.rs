@@ -20,6 +20,7 @@ pub use units::{INCH_M, STANDARD_GRAVITY_M_S2, Unit};
 use super::analysis::MAX_ANALYSIS_SAMPLES;
 use super::error::{SignalError, check_range};
 use super::planner::SpectrumPlanner;
+use crate::validation::quote;
 use realfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -96,7 +97,7 @@ impl std::fmt::Display for Column {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Column::Index(i) => write!(f, "{i}"),
-            Column::Name(n) => write!(f, "{n:?}"),
+            Column::Name(n) => f.write_str(&quote(n)),
         }
     }
 }
@@ -197,13 +198,7 @@ pub(crate) struct RawSignal {
 
 /// Decodes a recording of `format` from `bytes`.
 pub fn decode(bytes: &[u8], format: Format, options: &DecodeOptions) -> Result<Recording, SignalError> {
-    if let Some(rate) = options.sample_rate_hz {
-        check_range("sample_rate_hz", rate, f64::MIN_POSITIVE, 1e8, "Hz")?;
-    }
-    check_range("scale", options.scale, -1e12, 1e12, "")?;
-    if options.scale == 0.0 {
-        return Err(SignalError::OutOfRange { parameter: "scale", value: 0.0, min: 1e-12, max: 1e12, unit: "" });
-    }
+    check_options(options)?;
     if bytes.iter().all(|b| b.is_ascii_whitespace()) {
         return Err(SignalError::EmptyInput { format: format.name() });
     }
@@ -213,6 +208,36 @@ pub fn decode(bytes: &[u8], format: Format, options: &DecodeOptions) -> Result<R
         Format::Wav => wav::decode(bytes, options)?,
         Format::Mat => mat::decode(bytes, options)?,
     };
+    convert(raw, format, options)
+}
+
+/// A recording from samples already in memory (a JSON request's `samples` array), converted in
+/// place: no text round trip, so the peak memory stays near the samples' own size.
+pub fn from_samples(values: Vec<f64>, options: &DecodeOptions) -> Result<Recording, SignalError> {
+    check_options(options)?;
+    if values.len() > options.max_samples {
+        return Err(SignalError::TooManySamples {
+            format: "JSON",
+            samples: values.len() as u64,
+            limit: options.max_samples,
+        });
+    }
+    convert(RawSignal { values, file_sample_rate_hz: None, source: "samples".into() }, Format::Json, options)
+}
+
+fn check_options(options: &DecodeOptions) -> Result<(), SignalError> {
+    if let Some(rate) = options.sample_rate_hz {
+        check_range("sample_rate_hz", rate, f64::MIN_POSITIVE, 1e8, "Hz")?;
+    }
+    check_range("scale", options.scale, -1e12, 1e12, "")?;
+    if options.scale == 0.0 {
+        return Err(SignalError::OutOfRange { parameter: "scale", value: 0.0, min: 1e-12, max: 1e12, unit: "" });
+    }
+    Ok(())
+}
+
+/// The raw values in m/s^2: the sample rate settled, the unit (and scale) applied, velocity differentiated.
+fn convert(raw: RawSignal, format: Format, options: &DecodeOptions) -> Result<Recording, SignalError> {
     if raw.values.is_empty() {
         return Err(SignalError::EmptyInput { format: format.name() });
     }
@@ -230,7 +255,14 @@ pub fn decode(bytes: &[u8], format: Format, options: &DecodeOptions) -> Result<R
     check_range("sample_rate_hz", sample_rate_hz, f64::MIN_POSITIVE, 1e8, "Hz")?;
     let factor = options.scale * options.unit.factor_to_si();
     let mut values = raw.values;
-    values.iter_mut().for_each(|v| *v *= factor);
+    for (index, v) in values.iter_mut().enumerate() {
+        let converted = *v * factor;
+        if !converted.is_finite() {
+            // Every raw value is finite (checked above): the product overflowed f64.
+            return Err(SignalError::ConversionOverflow { index, value: *v, unit: options.unit.name(), factor });
+        }
+        *v = converted;
+    }
     let scale_text = if options.scale == 1.0 { String::new() } else { format!("x {} then ", options.scale) };
     let conversion = if options.unit.is_velocity() {
         values = differentiate(&values, sample_rate_hz);
