@@ -10,6 +10,8 @@ use super::request::{
 };
 use crate::bearing::{BearingSpec, ElementKind, FaultFrequencies, GeometrySpec, ResolvedBearing};
 use crate::model::ModelError;
+use crate::solver::decimate::MAX_STEPS_PER_SAMPLE;
+use crate::solver::{Decimator, SolverError, choose_steps_per_sample, steps_per_sample};
 use crate::validation::{FieldError, FieldErrors, number, quote};
 use serde_json::Value;
 
@@ -781,17 +783,45 @@ fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (
     )
 }
 
-/// N = ceil(1/(fs_out dt_requested)) internal steps per output sample (MODEL.md §6); the step
-/// used is 1/(N fs_out), never above the request.
-pub fn steps_per_sample(sample_rate_hz: f64, dt_requested_s: f64) -> u64 {
-    let ratio = 1.0 / (sample_rate_hz * dt_requested_s);
-    // A ratio that is an integer up to round-off must not gain a step.
-    (ratio * (1.0 - 1e-12)).ceil().max(1.0) as u64
+/// N = ceil(1/(fs_out dt_requested)) internal steps per output sample (MODEL.md §6, the solver's
+/// own rule), checked here against what the decimator can build so that a run never fails on it.
+fn decimation_for(sample_rate_hz: f64, dt_requested_s: f64) -> Result<usize, String> {
+    let fs = number(sample_rate_hz);
+    let n = steps_per_sample(sample_rate_hz, dt_requested_s).map_err(|_| {
+        format!(
+            "{} s at {fs} Hz is {} internal steps per output sample, above the limit of {MAX_STEPS_PER_SAMPLE}; \
+             use a time step of at least {} s or a higher output.sample_rate_hz",
+            number(dt_requested_s),
+            number((1.0 / (sample_rate_hz * dt_requested_s)).ceil()),
+            number(1.0 / (MAX_STEPS_PER_SAMPLE as f64 * sample_rate_hz)),
+        )
+    })?;
+    match Decimator::new(n, 1) {
+        Ok(_) => Ok(n),
+        Err(SolverError::TooManyTaps { taps, limit, .. }) => {
+            // A nearby N with small prime factors gives a cheap cascade (and a smaller step).
+            let smooth = choose_steps_per_sample(sample_rate_hz, dt_requested_s).unwrap_or(n);
+            Err(format!(
+                "{} s at {fs} Hz is N = {n} internal steps per output sample, whose anti-alias filter needs \
+                 {taps} taps, above the limit of {limit}; a step giving an N with small prime factors avoids it, \
+                 e.g. 1/({smooth} x {fs} Hz) = {} s",
+                number(dt_requested_s),
+                number(1.0 / (smooth as f64 * sample_rate_hz)),
+            ))
+        }
+        Err(e) => Err(format!("{} s at {fs} Hz: {e}", number(dt_requested_s))),
+    }
 }
 
 /// The step counts; called only once every field is valid, so the numbers are finite and in range.
 fn timing_for(output: &Output, dt_requested: f64, limits: &Limits, errors: &mut FieldErrors) -> Option<Timing> {
-    let n = steps_per_sample(output.sample_rate_hz, dt_requested);
+    let n = match decimation_for(output.sample_rate_hz, dt_requested) {
+        Ok(n) => n as u64,
+        Err(message) => {
+            errors.push("/solver/time_step_s", message);
+            return None;
+        }
+    };
     let dt = 1.0 / (n as f64 * output.sample_rate_hz);
     let output_samples = (output.duration_s * output.sample_rate_hz).round() as u64;
     let settle_samples = (output.settle_s * output.sample_rate_hz).round() as u64;
@@ -882,10 +912,31 @@ mod tests {
 
     #[test]
     fn steps_per_sample_follows_model_md() {
-        assert_eq!(steps_per_sample(25600.0, 1e-6), 40);
-        assert_eq!(steps_per_sample(12000.0, 1e-6), 84);
-        assert_eq!(steps_per_sample(25000.0, 2e-6), 20);
-        assert_eq!(steps_per_sample(25600.0, 1e-3), 1);
+        assert_eq!(decimation_for(25600.0, 1e-6), Ok(40));
+        assert_eq!(decimation_for(12000.0, 1e-6), Ok(84));
+        assert_eq!(decimation_for(25000.0, 2e-6), Ok(20));
+        assert_eq!(decimation_for(25600.0, 1e-3), Ok(1));
+    }
+
+    #[test]
+    fn a_step_the_decimator_cannot_serve_is_refused_at_normalisation() {
+        // 1e-9 s at 1 kHz: a million steps per sample (the decimator takes at most 65536).
+        let e = norm(r#"{"solver": {"time_step_s": 1e-9}, "output": {"duration_s": 0.002, "settle_s": 0, "sample_rate_hz": 1000}}"#)
+            .unwrap_err();
+        assert_eq!(e.len(), 1, "{e:?}");
+        assert_eq!(e[0].pointer, "/solver/time_step_s");
+        assert!(e[0].message.contains("1e6 internal steps") && e[0].message.contains("65536"), "{}", e[0].message);
+        // N = 6007 (a prime): one sharp stage of 314011 taps, above the cascade's limit.
+        let dt = 1.0 / (25600.0 * 6007.0);
+        let e =
+            norm(&format!(r#"{{"solver": {{"time_step_s": {dt:e}}}, "output": {{"duration_s": 0.01}}}}"#)).unwrap_err();
+        assert_eq!(e[0].pointer, "/solver/time_step_s");
+        assert!(e[0].message.contains("N = 6007") && e[0].message.contains("1/(6075 x 25600 Hz)"), "{}", e[0].message);
+        // The suggested step is accepted.
+        let dt = 1.0 / (25600.0 * 6075.0);
+        let ok =
+            norm(&format!(r#"{{"solver": {{"time_step_s": {dt:e}}}, "output": {{"duration_s": 0.001}}}}"#)).unwrap();
+        assert_eq!(ok.plan.steps_per_sample, 6075);
     }
 
     #[test]

@@ -178,7 +178,9 @@ pub fn run(
             frames_out += 1;
             if frames_out > skip_frames {
                 let j = emitted;
-                let size_mm = pending_sizes.pop_front().unwrap_or(0.0);
+                // One size per output sample by construction; were it ever missing, the NaN is
+                // caught below as a non-finite output rather than emitted as a 0 mm defect.
+                let size_mm = pending_sizes.pop_front().unwrap_or(f64::NAN);
                 for (c, source) in sources.iter().enumerate() {
                     let mut value = match *source {
                         Source::Filtered(i) => out[i],
@@ -237,4 +239,31 @@ pub fn run(
 
 fn new_chunk(index: u64, start_sample: u64, channels: usize, capacity: usize) -> Chunk {
     Chunk { index, start_sample, samples: (0..channels).map(|_| Vec::with_capacity(capacity)).collect() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{Limits, normalize, parse_json};
+
+    #[test]
+    fn the_fault_size_channel_is_the_size_at_each_output_samples_own_time() {
+        // 0.3 -> 0.5 mm linearly over the 20 ms signal, after 10 ms of settling.
+        let body = br#"{"fault": {"size": {"law": "linear", "from_mm": 0.3, "to_mm": 0.5}},
+            "output": {"duration_s": 0.02, "settle_s": 0.01, "channels": ["fault_size_mm", "accel_y"]}}"#;
+        let sim = normalize(&parse_json(body).unwrap(), &Limits::default()).unwrap();
+        let mut sizes = Vec::new();
+        run(&sim, 100, &AtomicBool::new(false), &mut |_| {}, &mut |chunk| {
+            sizes.extend(chunk.samples[0].iter().map(|&v| f64::from(v)));
+            Flow::Continue
+        })
+        .unwrap();
+        let fs = sim.config.output.sample_rate_hz;
+        assert_eq!(sizes.len() as u64, sim.config.timing.output_samples);
+        for (j, size) in sizes.iter().enumerate() {
+            let expected = 0.3 + 0.2 * (j as f64 / fs) / 0.02;
+            // One sample off would be 0.39 um off: f32 keeps 0.06 nm here.
+            assert!((size - expected).abs() < 1e-6, "sample {j}: {size} mm, expected {expected} mm");
+        }
+    }
 }
