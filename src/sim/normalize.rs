@@ -231,27 +231,35 @@ pub struct Simulation {
     pub plan: Plan,
 }
 
-/// Defaults (MODEL.md §8, DESIGN.md).
+/// The request's defaults in its own units: MODEL.md §8's model constants come from the model and
+/// the solver (one definition each); the operating point and output are the paper's first case.
 mod defaults {
+    use crate::model::evolution::StagedParams;
+    use crate::model::params::{
+        DEFAULT_CONTACT_DAMPING_S, DEFAULT_DEFECT_DEPTH_M, DEFAULT_RAMP_FRACTION, DEFAULT_RESTITUTION,
+        DEFAULT_RING_MASS_KG, DEFAULT_SUPPORT_DAMPING_N_S_PER_M,
+    };
+    use crate::solver::Scheme;
+
     pub const SHAFT_SPEED_RPM: f64 = 2100.0;
     pub const RADIAL_LOAD_N: f64 = 12000.0;
     pub const ANGLE_DEG: f64 = 270.0;
-    pub const DEPTH_MM: f64 = 0.1;
-    pub const RAMP_FRACTION: f64 = 0.1;
+    pub const DEPTH_MM: f64 = DEFAULT_DEFECT_DEPTH_M * 1e3;
+    pub const RAMP_FRACTION: f64 = DEFAULT_RAMP_FRACTION;
     pub const SIZE_MM: f64 = 0.3;
     pub const STAGE_DURATIONS_S: [f64; 3] = [1200.0, 1200.0, 1200.0];
-    pub const GROWTH_EXPONENT: f64 = 3.0;
-    pub const CV: f64 = 0.3;
-    pub const INITIAL_FRACTION_OF_A: f64 = 0.02;
-    pub const RESTITUTION: f64 = 0.6;
-    pub const ROTOR_MASS_KG: f64 = 1.5;
-    pub const SUPPORT_DAMPING: f64 = 1.85e3;
-    pub const CONTACT_DAMPING_S: f64 = 2.5e-6;
+    pub const GROWTH_EXPONENT: f64 = StagedParams::DEFAULT_EXPONENT;
+    pub const CV: f64 = StagedParams::DEFAULT_CV;
+    pub const INITIAL_FRACTION_OF_A: f64 = StagedParams::DEFAULT_INITIAL_FRACTION;
+    pub const RESTITUTION: f64 = DEFAULT_RESTITUTION;
+    pub const ROTOR_MASS_KG: f64 = DEFAULT_RING_MASS_KG;
+    pub const SUPPORT_DAMPING: f64 = DEFAULT_SUPPORT_DAMPING_N_S_PER_M;
+    pub const CONTACT_DAMPING_S: f64 = DEFAULT_CONTACT_DAMPING_S;
     pub const TIME_STEP_S: f64 = 1e-6;
-    pub const BETA: f64 = 0.25;
-    pub const GAMMA: f64 = 0.5;
-    pub const HHT_ALPHA: f64 = -0.05;
-    pub const RHO_INF: f64 = 0.9;
+    pub const BETA: f64 = Scheme::DEFAULT_BETA;
+    pub const GAMMA: f64 = Scheme::DEFAULT_GAMMA;
+    pub const HHT_ALPHA: f64 = Scheme::DEFAULT_HHT_ALPHA;
+    pub const RHO_INF: f64 = Scheme::DEFAULT_RHO_INF;
     pub const DURATION_S: f64 = 1.0;
     pub const SETTLE_S: f64 = 0.05;
     pub const SAMPLE_RATE_HZ: f64 = 25600.0;

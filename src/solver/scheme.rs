@@ -42,12 +42,21 @@ impl Default for Scheme {
 }
 
 impl Scheme {
+    /// MODEL.md's default beta (average acceleration).
+    pub const DEFAULT_BETA: f64 = 0.25;
+    /// MODEL.md's default gamma (average acceleration).
+    pub const DEFAULT_GAMMA: f64 = 0.5;
+    /// MODEL.md's default HHT alpha.
+    pub const DEFAULT_HHT_ALPHA: f64 = -0.05;
+    /// MODEL.md's default generalised-alpha rho_inf.
+    pub const DEFAULT_RHO_INF: f64 = 0.9;
     /// Newmark-beta with beta = 1/4, gamma = 1/2: unconditionally stable, second order, no damping.
-    pub const AVERAGE_ACCELERATION: Scheme = Scheme::NewmarkBeta { beta: 0.25, gamma: 0.5 };
+    pub const AVERAGE_ACCELERATION: Scheme =
+        Scheme::NewmarkBeta { beta: Self::DEFAULT_BETA, gamma: Self::DEFAULT_GAMMA };
     /// HHT-alpha with MODEL.md's default alpha = -0.05.
-    pub const HHT_DEFAULT: Scheme = Scheme::HhtAlpha { alpha: -0.05 };
+    pub const HHT_DEFAULT: Scheme = Scheme::HhtAlpha { alpha: Self::DEFAULT_HHT_ALPHA };
     /// Generalised-alpha with MODEL.md's default rho_inf = 0.9.
-    pub const GENERALIZED_ALPHA_DEFAULT: Scheme = Scheme::GeneralizedAlpha { rho_inf: 0.9 };
+    pub const GENERALIZED_ALPHA_DEFAULT: Scheme = Scheme::GeneralizedAlpha { rho_inf: Self::DEFAULT_RHO_INF };
 
     /// The scheme's coefficients, after checking its parameters against their ranges.
     pub fn coefficients(&self) -> Result<SchemeCoefficients, SolverError> {
