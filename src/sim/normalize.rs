@@ -491,7 +491,19 @@ fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldE
         }
     };
     let depth = spec.depth_mm.unwrap_or(defaults::DEPTH_MM);
-    errors.check_positive("/fault/depth_mm", depth, 10.0, "mm");
+    if errors.check_positive("/fault/depth_mm", depth, 10.0, "mm")
+        && let Some(diameter_m) = ball_diameter_m
+        && depth * 1e-3 >= diameter_m
+    {
+        errors.push(
+            "/fault/depth_mm",
+            format!(
+                "{} mm is not below the ball diameter {} mm: no ball reaches the bottom of a defect that deep",
+                number(depth),
+                number(diameter_m * 1e3)
+            ),
+        );
+    }
     let impact_spec = spec.impact.unwrap_or_default();
     let model = impact_spec.model.unwrap_or(ImpactModel::None);
     if location == FaultLocation::Ball && model == ImpactModel::Edge {
@@ -719,6 +731,9 @@ fn fill_solver(spec: SolverSpec, errors: &mut FieldErrors) -> (Integrator, f64, 
                 } else {
                     errors.check_range("/solver/beta", beta, beta_min, 0.5, "");
                 }
+            } else {
+                // Without a valid gamma, beta is still held to the widest range any gamma allows.
+                errors.check_range("/solver/beta", beta, 0.25, 0.5, "");
             }
             not_for(errors, spec.alpha, "alpha", "hht");
             not_for(errors, spec.rho_inf, "rho_inf", "generalized_alpha");
@@ -924,6 +939,17 @@ mod tests {
         assert_eq!(decimation_for(12000.0, 1e-6), Ok(84));
         assert_eq!(decimation_for(25000.0, 2e-6), Ok(20));
         assert_eq!(decimation_for(25600.0, 1e-3), Ok(1));
+    }
+
+    #[test]
+    fn beta_and_gamma_are_both_reported_and_a_defect_deeper_than_the_ball_is_refused() {
+        assert_eq!(pointers(r#"{"solver": {"beta": 0, "gamma": 0}}"#), ["/solver/gamma", "/solver/beta"]);
+        assert!(norm(r#"{"solver": {"beta": 0.3, "gamma": 0.5}}"#).is_ok());
+        // The UER204's balls are 7.92 mm.
+        let e = norm(r#"{"fault": {"depth_mm": 8}}"#).unwrap_err();
+        assert_eq!(e[0].pointer, "/fault/depth_mm");
+        assert!(e[0].message.contains("ball diameter 7.92 mm"), "{}", e[0].message);
+        assert!(norm(r#"{"fault": {"depth_mm": 7.9}}"#).is_ok());
     }
 
     #[test]
