@@ -134,8 +134,7 @@ pub async fn get_spectrum(
 /// A recording sent as JSON: the samples and what they are.
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({"samples": [0.12, -0.03, 0.4], "sample_rate_hz": 12000, "unit": "g",
-    "bearing": {"designation": "6205-2RS JEM"}, "shaft_speed_rpm": 1797, "band_hz": [2000, 5000]}))]
+#[schema(example = analysis_request_example)]
 pub struct AnalysisRequest {
     /// The samples, in `unit`, at `sample_rate_hz`; at most limits.max_upload_samples.
     #[serde(deserialize_with = "bounded_samples")]
@@ -155,6 +154,23 @@ pub struct AnalysisRequest {
     /// Further analysis options (spectrum kind, window, harmonics, ...); `band_hz` sets their band.
     #[serde(default)]
     pub options: Option<AnalysisOptions>,
+}
+
+/// The spec's example, a request that runs as sent (e.g. from the docs page's "Try it out"):
+/// 1024 samples (85 ms at 12 kHz) of impacts at the 6205's BPFO at 1797 rpm, ringing at 3 kHz,
+/// in g with a little deterministic noise; the analysis calls it `outer_race`.
+fn analysis_request_example() -> serde_json::Value {
+    use crate::bearing::{FaultFrequencies, catalog};
+    use crate::signal::synthetic::{ImpulseTrain, Noise, add};
+    let (fs, n, rpm) = (12_000.0, 1024, 1797.0);
+    let bpfo_hz =
+        catalog::lookup("6205-2RS JEM").map_or(107.36, |e| FaultFrequencies::at_rpm(&e.geometry, rpm).bpfo_hz);
+    let impacts = ImpulseTrain::new(bpfo_hz, 3000.0, 0.05, 1.0).samples(n, fs);
+    let signal = add(&impacts, &Noise::new(1).gaussian(n, 0.05));
+    // Four decimals keep the example short and still far above the noise.
+    let samples: Vec<f64> = signal.iter().map(|x| (x * 1e4).round() / 1e4).collect();
+    serde_json::json!({"samples": samples, "sample_rate_hz": fs, "unit": "g",
+        "bearing": {"designation": "6205-2RS JEM"}, "shaft_speed_rpm": rpm, "band_hz": [2000, 5000]})
 }
 
 /// The `samples` array, refused as soon as it passes what any analysis accepts, so parsing
