@@ -10,8 +10,13 @@ pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, FieldError> {
     let value = match parsed {
         Ok(v) => v,
         Err(e) => {
-            let pointer = path_to_pointer(e.path());
+            let mut pointer = path_to_pointer(e.path());
             let inner = e.into_inner();
+            // serde's path stops at the object for a missing or repeated field: point at the field.
+            if let Some(field) = named_field(&inner.to_string()) {
+                pointer.push('/');
+                pointer.push_str(&field.replace('~', "~0").replace('/', "~1"));
+            }
             return Err(FieldError { pointer, message: describe(&inner) });
         }
     };
@@ -29,6 +34,12 @@ fn describe(e: &serde_json::Error) -> String {
         serde_json::error::Category::Syntax | serde_json::error::Category::Eof => format!("malformed JSON: {text}"),
         _ => text,
     }
+}
+
+/// The field of serde's "missing field `x`" and "duplicate field `x`" messages.
+fn named_field(message: &str) -> Option<&str> {
+    let rest = message.strip_prefix("missing field `").or_else(|| message.strip_prefix("duplicate field `"))?;
+    rest.split('`').next().filter(|f| !f.is_empty())
 }
 
 /// serde_path_to_error's path (`operating.shaft_speed_rpm`, `output.channels[2]`) as a JSON Pointer.
@@ -79,6 +90,17 @@ mod tests {
         assert!(e.pointer.starts_with("/fault/size"), "{}", e.pointer);
         let e = err(r#"{"sed": 3}"#);
         assert!(e.message.contains("sed"), "{}", e.message);
+    }
+
+    #[test]
+    fn missing_and_repeated_fields_point_at_the_field() {
+        assert_eq!(err(r#"{"seed": 1, "seed": 2}"#).pointer, "/seed");
+        let e = err(r#"{"operating": {"shaft_speed_rpm": 1, "shaft_speed_rpm": 2}}"#);
+        assert_eq!(e.pointer, "/operating/shaft_speed_rpm");
+        assert!(e.message.contains("duplicate field"), "{}", e.message);
+        let e = err(r#"{"fault": {"size": {"law": "constant"}}}"#);
+        assert_eq!(e.pointer, "/fault/size/size_mm");
+        assert!(e.message.contains("missing field"), "{}", e.message);
     }
 
     #[test]
