@@ -141,6 +141,72 @@ async fn events_carry_ids_chunks_progress_and_done_and_resume_from_last_event_id
     server.shutdown().await;
 }
 
+/// Opens the event stream of `id` with an optional `Last-Event-ID` and query; returns (status, body text).
+async fn events_with(server: &TestServer, id: &str, last_event_id: Option<&str>, query: &str) -> (u16, String) {
+    let mut request = server.client.get(server.url(&format!("/v1/simulations/{id}/events{query}")));
+    if let Some(last) = last_event_id {
+        request = request.header("Last-Event-ID", last);
+    }
+    let response = request.send().await.unwrap();
+    let status = response.status().as_u16();
+    (status, LineReader::new(response).rest().await.join("\n"))
+}
+
+/// The `(event, id, data)` of each event block of an SSE body.
+fn sse_events(text: &str) -> Vec<(String, u64, Value)> {
+    text.split("\n\n")
+        .filter_map(|block| {
+            let field = |name: &str| {
+                block.lines().find_map(|l| l.strip_prefix(&format!("{name}:")).map(|v| v.trim().to_string()))
+            };
+            Some((field("event")?, field("id")?.parse().ok()?, serde_json::from_str(&field("data")?).ok()?))
+        })
+        .collect()
+}
+
+#[tokio::test]
+async fn a_last_event_id_the_stream_never_sent_is_refused_and_done_counts_the_real_chunks() {
+    let gate = Arc::new(AtomicBool::new(false));
+    let server = start(test_config(), sine_work(512, Some(gate.clone()))).await;
+    let (_, s) = post(&server, &short_request()).await;
+    let id = s["id"].as_str().unwrap().to_string();
+    // Running and held after its first chunk: ids up to 1 can have been sent, 2 cannot.
+    wait_status(&server, &id, |s| s["status"] == "running" && s["progress"].as_f64().unwrap() > 0.0).await;
+    let (code, text) = events_with(&server, &id, Some("2"), "").await;
+    assert_eq!(code, 400, "{text}");
+    gate.store(true, Ordering::Relaxed);
+    wait_status(&server, &id, |s| s["status"] == "succeeded").await;
+
+    // Finished with 5 chunks: `done` has id 6 and says 5 chunks, however the stream is resumed.
+    for last in [None, Some("3"), Some("5"), Some("6")] {
+        let (code, text) = events_with(&server, &id, last, "").await;
+        assert_eq!(code, 200, "{last:?}: {text}");
+        let events = sse_events(&text);
+        let (kind, event_id, data) = events.last().unwrap();
+        assert_eq!((kind.as_str(), *event_id), ("done", 6), "{last:?}: {text}");
+        assert_eq!(data["chunks"], 5, "{last:?}: {text}");
+        assert_eq!(data["samples"], 2560, "{last:?}: {text}");
+        assert!(events.iter().all(|(_, i, _)| *i <= 6), "{last:?}: {text}");
+    }
+    for last in ["7", "99999"] {
+        let (code, text) = events_with(&server, &id, Some(last), "").await;
+        assert_eq!(code, 400, "{last}: {text}");
+        let problem: Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(problem["type"], "https://spall.dev/problems/invalid-parameter");
+        assert_eq!(problem["errors"][0]["pointer"], "/Last-Event-ID");
+        let message = problem["errors"][0]["message"].as_str().unwrap();
+        assert!(message.contains("must be an event id this stream sent") && message.contains("(6)"), "{message}");
+    }
+
+    // The stream takes no query parameters: an unknown one is refused like on the other endpoints.
+    let (code, text) = events_with(&server, &id, None, "?since=3").await;
+    assert_eq!(code, 400, "{text}");
+    let problem: Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(problem["type"], "https://spall.dev/problems/invalid-parameter");
+    assert!(problem["errors"][0]["message"].as_str().unwrap().contains("since"), "{problem}");
+    server.shutdown().await;
+}
+
 #[tokio::test]
 async fn a_failing_or_panicking_job_is_a_failed_job_with_a_problem_and_the_server_keeps_serving() {
     let factory: spall::http::WorkFactory = Arc::new(|_sim: &spall::sim::Simulation| -> spall::jobs::Work {

@@ -2,10 +2,11 @@
 //!
 //! Ids count chunks: chunk `index` has id `index + 1`; `progress` carries the id of the last chunk
 //! sent and `done`/`error` the chunk count + 1. Reconnecting with `Last-Event-ID: n` resumes after
-//! chunk n - 1, so no chunk event is lost or repeated.
+//! chunk n - 1, so no chunk event is lost or repeated. An id the stream cannot have sent yet (beyond the
+//! chunks stored now, or beyond `done`) is refused up front, so `done` never reports chunks that do not exist.
 
 use super::problem::Problem;
-use crate::store::{ChunkRead, JobId, JobStatus, SeriesEnd, Store};
+use crate::store::{ChunkRead, JobId, JobStatus, SeriesEnd, Store, StoreError};
 use axum::response::sse::Event;
 use serde_json::json;
 use std::convert::Infallible;
@@ -13,6 +14,37 @@ use std::sync::Arc;
 use tokio::sync::mpsc;
 
 type Sender = mpsc::Sender<Result<Event, Infallible>>;
+
+/// Chunks the store holds for job `id` now, found by galloping and bisection so no chunk is copied.
+pub fn chunk_count(store: &dyn Store, id: JobId) -> Result<u64, StoreError> {
+    let exists = |index: u64| -> Result<bool, StoreError> { Ok(matches!(store.read(id, index)?, ChunkRead::Chunk(_))) };
+    if !exists(0)? {
+        return Ok(0);
+    }
+    // Invariant: chunk `low` exists and chunk `high` does not (no store holds u64::MAX chunks).
+    let (mut low, mut high) = (0u64, 1u64);
+    while exists(high)? {
+        low = high;
+        high = high.saturating_mul(2);
+    }
+    while high - low > 1 {
+        let mid = low + (high - low) / 2;
+        if exists(mid)? {
+            low = mid;
+        } else {
+            high = mid;
+        }
+    }
+    Ok(high)
+}
+
+/// The largest event id the events stream of job `id` can have sent by now: the last chunk's, or `done`'s
+/// (chunk count + 1) once the job ended.
+pub fn last_possible_event_id(store: &dyn Store, id: JobId) -> Result<u64, StoreError> {
+    let chunks = chunk_count(store, id)?;
+    let ended = matches!(store.read(id, chunks)?, ChunkRead::Ended(_)) && store.get(id)?.status.is_terminal();
+    Ok(if ended { chunks + 1 } else { chunks })
+}
 
 /// Streams the events of job `id` into `tx`, starting after event id `last_event_id`.
 pub async fn follow_events(store: Arc<dyn Store>, id: JobId, last_event_id: u64, tx: Sender) {
@@ -72,7 +104,15 @@ pub async fn follow_events(store: Arc<dyn Store>, id: JobId, last_event_id: u64,
                 }
                 continue;
             }
-            let id_text = (next_chunk + 1).to_string();
+            // `next_chunk` overshoots the count when the client resumed after `done`; count what is stored.
+            let chunks = match chunk_count(store.as_ref(), id) {
+                Ok(n) => n,
+                Err(e) => {
+                    let _ = tx.send(Ok(error_event(&super::error::ApiError::from(e).problem(), next_chunk))).await;
+                    return;
+                }
+            };
+            let id_text = (chunks + 1).to_string();
             let event = match end {
                 SeriesEnd::Failed { failure, samples } => {
                     let problem =
@@ -86,7 +126,7 @@ pub async fn follow_events(store: Arc<dyn Store>, id: JobId, last_event_id: u64,
                 SeriesEnd::Complete { samples } | SeriesEnd::Cancelled { samples } => Event::default()
                     .event("done")
                     .id(id_text)
-                    .data(json!({"status": record.status, "samples": samples, "chunks": next_chunk}).to_string()),
+                    .data(json!({"status": record.status, "samples": samples, "chunks": chunks}).to_string()),
             };
             let _ = tx.send(Ok(event)).await;
             return;

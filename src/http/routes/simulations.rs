@@ -1,7 +1,7 @@
 //! `/v1/simulations`: create (validate, enqueue), list, status, cancel/delete, series, events.
 
 use crate::http::error::ApiError;
-use crate::http::events::follow_events;
+use crate::http::events::{follow_events, last_possible_event_id};
 use crate::http::extract::{JsonBody, Params, parse_job_id};
 use crate::http::problem::Problem;
 use crate::http::series::{
@@ -313,18 +313,25 @@ pub async fn get_series(
     Ok(response)
 }
 
+/// Query of the event stream: it takes none, but an unknown parameter is refused rather than ignored.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EventsParams {}
+
 /// Server-Sent Events of a simulation: `progress`, `chunk`, then `done` or `error`.
 #[utoipa::path(
     get, path = "/v1/simulations/{id}/events", tag = "simulations",
     params(
         ("id" = String, Path, description = "Simulation id (UUID)"),
-        ("Last-Event-ID" = Option<String>, Header, description = "Resume after this event id (an integer)"),
+        ("Last-Event-ID" = Option<String>, Header, description = "Resume after this event id: an integer the \
+            stream sent (at most the last chunk's id, or the `done`/`error` id once the job ended)"),
     ),
     responses(
         (status = 200, description = "An event stream. `chunk` (id = index + 1): {index, start_sample, samples}; \
             `progress`: {status, progress, eta_s}; `done`: {status, samples, chunks}; `error`: a problem document. \
             Keep-alive comments every server.sse_keepalive_s.", content_type = "text/event-stream", body = String),
-        (status = 400, description = "The id or Last-Event-ID does not parse", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "The id or Last-Event-ID does not parse, Last-Event-ID is beyond what the \
+            stream can have sent, or a query parameter was given (the stream takes none)", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such simulation", body = Problem, content_type = "application/problem+json"),
         (status = 410, description = "Deleted or evicted", body = Problem, content_type = "application/problem+json"),
     )
@@ -332,19 +339,28 @@ pub async fn get_series(
 pub async fn get_events(
     State(app): State<AppState>,
     Path(id): Path<String>,
+    Params(EventsParams {}): Params<EventsParams>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
     app.store().get(id)?;
+    let bad_id = |message: String| ApiError::InvalidParameter(FieldError { pointer: "/Last-Event-ID".into(), message });
     let last = match headers.get("last-event-id") {
         None => 0,
-        Some(v) => v.to_str().ok().and_then(|s| s.trim().parse::<u64>().ok()).ok_or_else(|| {
-            ApiError::InvalidParameter(FieldError {
-                pointer: "/Last-Event-ID".into(),
-                message: "Last-Event-ID must be an event id this stream sent (an integer)".into(),
-            })
-        })?,
+        Some(v) => v
+            .to_str()
+            .ok()
+            .and_then(|s| s.trim().parse::<u64>().ok())
+            .ok_or_else(|| bad_id("Last-Event-ID must be an event id this stream sent (an integer)".into()))?,
     };
+    // Ids only grow while the job runs, so a bound read now holds for the whole stream.
+    let possible = last_possible_event_id(app.store().as_ref(), id)?;
+    if last > possible {
+        return Err(bad_id(format!(
+            "Last-Event-ID must be an event id this stream sent: {last} is beyond the last one it can have sent \
+             ({possible})"
+        )));
+    }
     let (tx, rx) = tokio::sync::mpsc::channel(16);
     tokio::spawn(follow_events(app.store().clone(), id, last, tx));
     let keepalive = Duration::from_secs_f64(app.config().server.sse_keepalive_s);
