@@ -263,6 +263,58 @@ async fn shutdown_cancels_what_the_grace_period_leaves_and_ends_open_streams() {
 }
 
 #[tokio::test]
+async fn on_shutdown_the_service_drains_unready_refusing_new_jobs_while_running_streams_complete() {
+    let mut config = test_config();
+    config.server.shutdown_grace_s = 30.0;
+    let gate = Arc::new(AtomicBool::new(false));
+    let mut server = start(config, sine_work(256, Some(gate.clone()))).await;
+    let (_, s) = post(&server, &short_request()).await;
+    let id = s["id"].as_str().unwrap().to_string();
+    wait_status(&server, &id, |s| s["status"] == "running").await;
+    let follower = server.client.get(server.url(&format!("/v1/simulations/{id}/series"))).send().await.unwrap();
+    let events = server.client.get(server.url(&format!("/v1/simulations/{id}/events"))).send().await.unwrap();
+
+    let _ = server.stop.take().unwrap().send(());
+    // Draining: still listening, unready, refusing new jobs with a problem and Retry-After, serving reads.
+    let mut ready = None;
+    for _ in 0..500 {
+        let r = server.client.get(server.url("/readyz")).send().await.expect("still listening while draining");
+        if r.status() == 503 {
+            ready = Some(r);
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
+    let ready = ready.expect("readyz turns 503 on shutdown");
+    assert_eq!(ready.headers()["content-type"], "application/problem+json");
+    let r = server.client.post(server.url("/v1/simulations")).json(&short_request()).send().await.unwrap();
+    assert_eq!(r.status(), 503);
+    assert_eq!(r.headers()["retry-after"], "5");
+    let p: Value = r.json().await.unwrap();
+    assert_eq!(p["type"], "https://spall.dev/problems/unavailable");
+    assert_eq!((p["status"].as_u64(), p["retry_after_s"].as_u64()), (Some(503), Some(5)), "{p}");
+    let (code, status) = get_json(&server, &format!("/v1/simulations/{id}")).await;
+    assert_eq!((code, status["status"].as_str()), (200, Some("running")));
+    assert!(!server.task.is_finished(), "the server waits for the running job");
+
+    // The job finishes within the grace period; its open streams complete, then the server stops.
+    gate.store(true, Ordering::Relaxed);
+    let lines = LineReader::new(follower).rest().await;
+    let end: Value = serde_json::from_str(lines.last().unwrap()).unwrap();
+    assert_eq!((end["type"].as_str(), end["status"].as_str()), (Some("end"), Some("succeeded")), "{end}");
+    assert_eq!(end["samples"], 2560);
+    let text = LineReader::new(events).rest().await.join("\n");
+    let last = sse_events(&text).pop().unwrap();
+    assert_eq!((last.0.as_str(), last.2["status"].as_str()), ("done", Some("succeeded")), "{text}");
+    let report = tokio::time::timeout(std::time::Duration::from_secs(20), server.task)
+        .await
+        .expect("the serve future ends after the drain")
+        .unwrap()
+        .unwrap();
+    assert_eq!(report, spall::jobs::DrainReport { cancelled: 0, clean: true });
+}
+
+#[tokio::test]
 async fn while_draining_readiness_is_503_and_new_jobs_are_refused() {
     let server = start(test_config(), sine_work(256, None)).await;
     server.state.queue().start_draining();

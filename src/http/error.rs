@@ -86,9 +86,12 @@ pub enum ApiError {
     /// The signal cannot be analysed, for a reason no parameter is at fault for (e.g. too short, constant).
     #[error("{0}")]
     Unanalysable(String),
-    /// The service is shutting down.
-    #[error("the service is shutting down")]
-    Draining,
+    /// The service is shutting down: it finishes its jobs but takes no new ones.
+    #[error("the service is shutting down and takes no new simulations; retry in {retry_after_s} s (another instance)")]
+    Draining {
+        /// Retry-After seconds.
+        retry_after_s: u64,
+    },
     /// A bug; the detail is logged, never shown.
     #[error("internal error: {0}")]
     Internal(String),
@@ -110,7 +113,7 @@ impl ApiError {
             Self::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
             Self::JobConflict { .. } => StatusCode::CONFLICT,
             Self::QueueFull { .. } => StatusCode::TOO_MANY_REQUESTS,
-            Self::Draining => StatusCode::SERVICE_UNAVAILABLE,
+            Self::Draining { .. } => StatusCode::SERVICE_UNAVAILABLE,
             Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -179,7 +182,10 @@ impl ApiError {
             Self::Unanalysable(_) => {
                 Problem::new("unanalysable-signal", "The signal cannot be analysed", status, detail)
             }
-            Self::Draining => Problem::new("unavailable", "Shutting down", status, detail),
+            Self::Draining { retry_after_s } => Problem {
+                retry_after_s: Some(*retry_after_s),
+                ..Problem::new("unavailable", "Shutting down", status, detail)
+            },
             Self::Internal(_) => {
                 Problem::new("internal", "Internal error", status, "an internal error occurred; it has been logged")
             }
@@ -208,11 +214,12 @@ impl From<StoreError> for ApiError {
     }
 }
 
-impl From<SubmitError> for ApiError {
-    fn from(e: SubmitError) -> Self {
+impl ApiError {
+    /// A refused submission; `draining_retry_after_s` is what a client is told to wait when shutdown began.
+    pub fn from_submit(e: SubmitError, draining_retry_after_s: u64) -> Self {
         match e {
             SubmitError::QueueFull { capacity, retry_after_s } => Self::QueueFull { capacity, retry_after_s },
-            SubmitError::Draining => Self::Draining,
+            SubmitError::Draining => Self::Draining { retry_after_s: draining_retry_after_s },
             SubmitError::IdempotencyConflict { key } => Self::IdempotencyConflict(key),
             SubmitError::OverBudget { bytes, limit } => Self::OverStoreBudget { bytes, limit },
             SubmitError::Store(e) => e.into(),

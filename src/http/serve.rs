@@ -1,12 +1,14 @@
-//! Serving with one graceful-shutdown future: stop accepting, drain jobs within the grace period,
-//! cancel what remains, then let the open streams finish.
+//! Serving with one graceful-shutdown future, the Kubernetes way: on the signal the service turns
+//! unready and refuses new jobs (503) but keeps serving reads and open streams while the jobs drain
+//! within the grace period; what remains is cancelled at the deadline; only then does the HTTP server
+//! stop, once the open streams have ended with their jobs.
 
 use super::state::AppState;
 use crate::jobs::DrainReport;
-use std::future::Future;
+use std::future::{Future, IntoFuture};
 use std::time::Duration;
 use tokio::net::TcpListener;
-use tokio::sync::watch;
+use tokio::sync::oneshot;
 
 /// How long open responses may take to finish once every job has ended.
 const STREAMS_GRACE: Duration = Duration::from_secs(10);
@@ -17,6 +19,12 @@ pub enum ServeError {
     /// The listener failed.
     #[error("server I/O: {0}")]
     Io(#[from] std::io::Error),
+    /// The server task panicked or was aborted.
+    #[error("the server task ended abnormally: {0}")]
+    Task(String),
+    /// The server stopped before shutdown was asked for.
+    #[error("the server stopped before the shutdown signal")]
+    StoppedEarly,
 }
 
 /// Serves `state` on `listener` until `shutdown` resolves, then drains; returns how the drain went.
@@ -25,22 +33,28 @@ pub async fn serve(
     state: AppState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<DrainReport, ServeError> {
-    let (stop_tx, stop_rx) = watch::channel(false);
-    tokio::spawn(async move {
-        shutdown.await;
-        let _ = stop_tx.send(true);
-    });
-    let stopped = |mut rx: watch::Receiver<bool>| async move {
-        let _ = rx.wait_for(|stop| *stop).await;
-    };
     let queue = state.queue().clone();
     let grace = Duration::from_secs_f64(state.config().server.shutdown_grace_s);
-    let server = axum::serve(listener, super::app(state)).with_graceful_shutdown(stopped(stop_rx.clone()));
-    let server = tokio::spawn(async move { server.await });
-    stopped(stop_rx).await;
-    tracing::info!(grace_s = grace.as_secs_f64(), queued = queue.queue_depth(), "shutting down: draining jobs");
-    let report = queue.drain(grace).await;
-    tracing::info!(cancelled = report.cancelled, clean = report.clean, "jobs drained");
+    let (report_tx, report_rx) = oneshot::channel::<DrainReport>();
+    // The one graceful-shutdown future: it resolves, and so closes the listener, only after the drain.
+    let drained = async move {
+        shutdown.await;
+        queue.start_draining();
+        tracing::info!(grace_s = grace.as_secs_f64(), queued = queue.queue_depth(), "shutting down: draining jobs");
+        let report = queue.drain(grace).await;
+        tracing::info!(cancelled = report.cancelled, clean = report.clean, "jobs drained; stopping the server");
+        let _ = report_tx.send(report);
+    };
+    let server = axum::serve(listener, super::app(state)).with_graceful_shutdown(drained).into_future();
+    let mut server = tokio::spawn(server);
+    let report = tokio::select! {
+        biased;
+        report = report_rx => report.map_err(|_| ServeError::StoppedEarly)?,
+        ended = &mut server => {
+            ended.map_err(|e| ServeError::Task(e.to_string()))??;
+            return Err(ServeError::StoppedEarly);
+        }
+    };
     match tokio::time::timeout(STREAMS_GRACE, server).await {
         Ok(Ok(result)) => result?,
         Ok(Err(join)) => tracing::error!(error = %join, "the server task failed"),

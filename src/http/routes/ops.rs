@@ -20,11 +20,12 @@ pub async fn healthz() -> Json<Health> {
 #[utoipa::path(get, path = "/readyz", tag = "operations",
     responses(
         (status = 200, description = "Accepting jobs", body = Health),
-        (status = 503, description = "Draining for shutdown", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Draining for shutdown (jobs finish, new ones are refused)", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds"))),
     ))]
 pub async fn readyz(axum::extract::State(app): State<AppState>) -> Result<Json<Health>, ApiError> {
     if app.queue().is_draining() {
-        return Err(ApiError::Draining);
+        return Err(ApiError::Draining { retry_after_s: app.config().jobs.retry_after_s });
     }
     Ok(Json(Health { status: "ready".into() }))
 }

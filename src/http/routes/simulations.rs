@@ -75,7 +75,9 @@ fn accepted(record: &crate::store::JobRecord, replayed: bool) -> Response {
         (status = 422, description = "Invalid fields, unknown fields, a limit exceeded, or an Idempotency-Key reused with another body", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "Queue full; retry after Retry-After seconds", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u64, description = "Seconds"))),
-        (status = 503, description = "Shutting down", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Shutting down: running jobs finish, new ones are refused; retry after \
+            Retry-After seconds (another instance)", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
 pub async fn create_simulation(
@@ -83,6 +85,11 @@ pub async fn create_simulation(
     headers: HeaderMap,
     body: JsonBody<SimulationRequest>,
 ) -> Result<Response, ApiError> {
+    let retry_after_s = app.config().jobs.retry_after_s;
+    // Refused before the solver work of normalising: a draining instance takes no new jobs.
+    if app.queue().is_draining() {
+        return Err(ApiError::Draining { retry_after_s });
+    }
     let request = body.value;
     let tag = idempotency_tag(&headers, &request)?;
     let limits = app.config().limits.simulation_limits();
@@ -107,7 +114,7 @@ pub async fn create_simulation(
         idempotency: tag,
     };
     let work = app.work_for(&simulation);
-    match app.queue().submit(job, work)? {
+    match app.queue().submit(job, work).map_err(|e| ApiError::from_submit(e, retry_after_s))? {
         Submitted::Created(record) => Ok(accepted(&record, false)),
         Submitted::Existing(record) => Ok(accepted(&record, true)),
     }
