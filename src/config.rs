@@ -36,6 +36,8 @@ pub struct ServerConfig {
     pub bind: SocketAddr,
     /// Largest request body (bytes).
     pub body_limit_bytes: usize,
+    /// Longest time a request body may take to arrive whole (s); then 408.
+    pub body_read_timeout_s: f64,
     /// Grace period for running jobs at shutdown (s).
     pub shutdown_grace_s: f64,
     /// Interval of SSE keep-alive comments (s).
@@ -175,6 +177,9 @@ impl Config {
         let bad = |name: &str, why: &str| Err(ConfigError::Invalid(format!("{name}: {why}")));
         if self.server.body_limit_bytes < 1024 {
             return bad("server.body_limit_bytes", "must be at least 1024");
+        }
+        if !(self.server.body_read_timeout_s.is_finite() && self.server.body_read_timeout_s > 0.0) {
+            return bad("server.body_read_timeout_s", "must be a positive number");
         }
         if !(self.server.shutdown_grace_s.is_finite() && self.server.shutdown_grace_s >= 0.0) {
             return bad("server.shutdown_grace_s", "must be a non-negative number");

@@ -34,6 +34,12 @@ pub enum ApiError {
         /// The limit (bytes).
         limit: usize,
     },
+    /// The body did not arrive whole within `server.body_read_timeout_s`.
+    #[error("the request body did not arrive within {timeout_s} s")]
+    BodyReadTimeout {
+        /// The timeout (s).
+        timeout_s: f64,
+    },
     /// No such job.
     #[error("no simulation {0}")]
     JobNotFound(JobId),
@@ -108,6 +114,7 @@ impl ApiError {
             | Self::Unanalysable(_) => StatusCode::UNPROCESSABLE_ENTITY,
             Self::UnsupportedMediaType { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             Self::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+            Self::BodyReadTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
             Self::JobNotFound(_) | Self::BearingNotFound(_) | Self::RouteNotFound(_) => StatusCode::NOT_FOUND,
             Self::JobGone(_) => StatusCode::GONE,
             Self::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
@@ -150,6 +157,11 @@ impl ApiError {
                 limit_name: Some("server.body_limit_bytes".into()),
                 limit: Some(*limit as f64),
                 ..Problem::new("payload-too-large", "The request body is too large", status, detail)
+            },
+            Self::BodyReadTimeout { timeout_s } => Problem {
+                limit_name: Some("server.body_read_timeout_s".into()),
+                limit: Some(*timeout_s),
+                ..Problem::new("body-timeout", "The request body did not arrive in time", status, detail)
             },
             Self::JobNotFound(_) => Problem::new("not-found", "No such simulation", status, detail),
             Self::JobGone(_) => Problem::new("gone", "The simulation is gone", status, detail),

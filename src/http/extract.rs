@@ -7,20 +7,39 @@ use axum::body::Bytes;
 use axum::extract::{FromRequest, FromRequestParts, Request};
 use axum::http::{StatusCode, header, request::Parts};
 use serde::de::DeserializeOwned;
+use std::time::Duration;
 
 /// The body limit in force, so the 413 problem can name it.
 #[derive(Debug, Clone, Copy)]
 pub struct BodyLimit(pub usize);
 
-/// Reads the whole body (within the configured limit), turning an overflow into a 413 problem.
-pub async fn read_body(req: Request, limit: usize) -> Result<Bytes, ApiError> {
-    Bytes::from_request(req, &()).await.map_err(|rejection| {
+/// How long a body may take to arrive whole, so a stalled client cannot hold a connection forever.
+#[derive(Debug, Clone, Copy)]
+pub struct BodyReadTimeout(pub Duration);
+
+/// Reads the whole body within the configured limit (413 beyond it) and timeout (408 after it).
+pub async fn read_body(req: Request) -> Result<Bytes, ApiError> {
+    let limit = req.extensions().get::<BodyLimit>().map_or(usize::MAX, |l| l.0);
+    let timeout = req.extensions().get::<BodyReadTimeout>().map(|t| t.0);
+    let read = Bytes::from_request(req, &());
+    let read = match timeout {
+        Some(within) => tokio::time::timeout(within, read)
+            .await
+            .map_err(|_| ApiError::BodyReadTimeout { timeout_s: within.as_secs_f64() })?,
+        None => read.await,
+    };
+    read.map_err(|rejection| {
         if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
             ApiError::PayloadTooLarge { limit }
         } else {
             ApiError::MalformedBody(FieldError { pointer: String::new(), message: rejection.body_text() })
         }
     })
+}
+
+/// The declared `Content-Length`, when the request has one that parses.
+pub fn declared_length(headers: &axum::http::HeaderMap) -> Option<u64> {
+    headers.get(header::CONTENT_LENGTH)?.to_str().ok()?.trim().parse().ok()
 }
 
 /// The request's media type without parameters, lowercased (`application/json`).
@@ -76,8 +95,7 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
                 });
             }
         }
-        let limit = req.extensions().get::<BodyLimit>().map_or(usize::MAX, |l| l.0);
-        let bytes = read_body(req, limit).await?;
+        let bytes = read_body(req).await?;
         let value = parse_json_body(&bytes)?;
         Ok(Self { value, bytes })
     }
@@ -97,8 +115,7 @@ impl<S: Send + Sync> FromRequest<S> for RawBody {
 
     async fn from_request(req: Request, _state: &S) -> Result<Self, Self::Rejection> {
         let media_type = media_type(req.headers());
-        let limit = req.extensions().get::<BodyLimit>().map_or(usize::MAX, |l| l.0);
-        let bytes = read_body(req, limit).await?;
+        let bytes = read_body(req).await?;
         Ok(Self { media_type, bytes })
     }
 }

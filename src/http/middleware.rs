@@ -103,6 +103,16 @@ fn fallback_problem(status: StatusCode, method: &str, path: &str) -> Problem {
     }
 }
 
+/// Refuses a body whose declared `Content-Length` exceeds `server.body_limit_bytes` before reading any of it,
+/// so a client announcing a huge body gets its 413 at once instead of a server waiting for bytes.
+pub async fn refuse_declared_oversize(State(app): State<AppState>, request: Request, next: Next) -> Response {
+    let limit = app.config().server.body_limit_bytes;
+    match super::extract::declared_length(request.headers()) {
+        Some(length) if length > limit as u64 => ApiError::PayloadTooLarge { limit }.into_response(),
+        _ => next.run(request).await,
+    }
+}
+
 /// The handler for paths no route matches.
 pub async fn route_not_found(request: Request<Body>) -> Response {
     ApiError::RouteNotFound(request.uri().path().to_string()).into_response()

@@ -102,6 +102,7 @@ async fn openapi_json() -> Response {
 /// The whole service: documented routes, `/docs`, problem+json for every error, request ids, tracing, metrics.
 pub fn app(state: AppState) -> Router {
     let limit = state.config().server.body_limit_bytes;
+    let body_read_timeout = std::time::Duration::from_secs_f64(state.config().server.body_read_timeout_s);
     let (api, _) = documented_routes();
     let docs = utoipa_swagger_ui::SwaggerUi::new("/docs").config(utoipa_swagger_ui::Config::from("/openapi.json"));
     let trace = TraceLayer::new_for_http()
@@ -115,7 +116,9 @@ pub fn app(state: AppState) -> Router {
         .method_not_allowed_fallback(middleware::method_not_allowed)
         .route_layer(axum::middleware::from_fn(middleware::expose_matched_path))
         .layer(axum::Extension(extract::BodyLimit(limit)))
+        .layer(axum::Extension(extract::BodyReadTimeout(body_read_timeout)))
         .layer(DefaultBodyLimit::max(limit))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), middleware::refuse_declared_oversize))
         .layer(axum::middleware::from_fn(middleware::finish_problems))
         .layer(axum::middleware::from_fn_with_state(state.clone(), middleware::count_requests))
         .layer(CompressionLayer::new())

@@ -370,7 +370,8 @@ fn upload_format(media_type: &str) -> Option<Format> {
         (status = 200, description = "The analysis: recording provenance and unit conversion, indicators (with the \
             ISO 10816-3 zone), the spectrum, fault markers, strongest lines and the diagnosis (`diagnosis.verdict`)", body = Analysis),
         (status = 400, description = "Malformed JSON, or a query parameter that does not parse", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body larger than server.body_limit_bytes", body = Problem, content_type = "application/problem+json"),
+        (status = 408, description = "The body did not arrive whole within server.body_read_timeout_s", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body (or its declared Content-Length) larger than server.body_limit_bytes", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not one of the four media types", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "A missing or invalid field or parameter (unit, bearing, speed, band, variable, \
             column, sample rate), a file that cannot be decoded, too many samples, or a signal that cannot be analysed", body = Problem, content_type = "application/problem+json"),
