@@ -247,12 +247,22 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
         case("unknown id", "GET", format!("/v1/simulations/{unknown_id}"), 404, "not-found"),
         at(case("bad id on delete", "DELETE", "/v1/simulations/42", 400, "invalid-parameter"), "/id"),
         at(case("limit zero", "GET", "/v1/simulations?limit=0", 422, "validation"), "/limit"),
-        at(case("limit not a number", "GET", "/v1/simulations?limit=abc", 400, "invalid-parameter"), "/limit"),
-        at(case("bad cursor", "GET", "/v1/simulations?cursor=zzz", 400, "invalid-parameter"), "/cursor"),
-        at(case("unknown status filter", "GET", "/v1/simulations?status=done", 400, "invalid-parameter"), "/status"),
-        case("unknown list parameter", "GET", "/v1/simulations?colour=red", 400, "invalid-parameter"),
+        at(case("limit not a number", "GET", "/v1/simulations?limit=abc", 422, "validation"), "/limit"),
+        at(case("negative limit", "GET", "/v1/simulations?limit=-1", 422, "validation"), "/limit"),
+        at(case("bad cursor", "GET", "/v1/simulations?cursor=zzz", 422, "validation"), "/cursor"),
+        at(case("unknown status filter", "GET", "/v1/simulations?status=done", 422, "validation"), "/status"),
+        at(case("unknown list parameter", "GET", "/v1/simulations?colour=red", 400, "invalid-parameter"), "/colour"),
+        at(case("repeated limit", "GET", "/v1/simulations?limit=1&limit=2", 400, "invalid-parameter"), "/limit"),
+        at(
+            case("repeated status", "GET", "/v1/simulations?status=running&status=queued", 400, "invalid-parameter"),
+            "/status",
+        ),
         // Series
-        at(case("bad format", "GET", format!("{series}?format=mp3"), 400, "invalid-parameter"), "/format"),
+        at(case("bad format", "GET", format!("{series}?format=mp3"), 422, "validation"), "/format"),
+        at(
+            case("repeated format", "GET", format!("{series}?format=csv&format=csv"), 400, "invalid-parameter"),
+            "/format",
+        ),
         at(case("channel not in the job", "GET", format!("{series}?channels=accel_q"), 422, "validation"), "/channels"),
         at(
             case("channel listed twice", "GET", format!("{series}?channels=accel_x,accel_x"), 422, "validation"),
@@ -261,7 +271,7 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
         at(case("negative start", "GET", format!("{series}?start_s=-1"), 422, "validation"), "/start_s"),
         at(case("end before start", "GET", format!("{series}?start_s=0.05&end_s=0.01"), 422, "validation"), "/end_s"),
         at(case("end past the signal", "GET", format!("{series}?end_s=100"), 422, "validation"), "/end_s"),
-        at(case("start not a number", "GET", format!("{series}?start_s=soon"), 400, "invalid-parameter"), "/start_s"),
+        at(case("start not a number", "GET", format!("{series}?start_s=soon"), 422, "validation"), "/start_s"),
         case("series of an unknown job", "GET", format!("/v1/simulations/{unknown_id}/series"), 404, "not-found"),
         Case {
             headers: vec![("Last-Event-ID", "abc".into())],
@@ -298,10 +308,8 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
         ),
         at(case("max_hz above Nyquist", "GET", format!("{spectrum}?max_hz=13000"), 422, "validation"), "/max_hz"),
         at(case("zero harmonics", "GET", format!("{spectrum}?harmonics=0"), 422, "validation"), "/harmonics"),
-        at(
-            case("harmonics not a number", "GET", format!("{spectrum}?harmonics=all"), 400, "invalid-parameter"),
-            "/harmonics",
-        ),
+        at(case("harmonics not a number", "GET", format!("{spectrum}?harmonics=all"), 422, "validation"), "/harmonics"),
+        at(case("repeated kind", "GET", format!("{spectrum}?kind=fft&kind=fft"), 400, "invalid-parameter"), "/kind"),
         case("unknown spectrum parameter", "GET", format!("{spectrum}?window=hann"), 400, "invalid-parameter"),
         case("spectrum of an unknown job", "GET", format!("/v1/simulations/{unknown_id}/spectrum"), 404, "not-found"),
         // Analyses
@@ -417,8 +425,8 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
                 "speed not a number",
                 "GET",
                 "/v1/bearings/UER204/frequencies?shaft_speed_rpm=fast",
-                400,
-                "invalid-parameter",
+                422,
+                "validation",
             ),
             "/shaft_speed_rpm",
         ),
@@ -469,6 +477,13 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
         // After every bad request the server still answers.
         let health = server.client.get(server.url("/healthz")).send().await.unwrap();
         assert_eq!(health.status(), 200, "after {}", c.name);
+    }
+
+    // A value that does not parse and one out of range get the same explanation, with the range.
+    for query in ["limit=-1", "limit=0", "limit=abc"] {
+        let (code, p) = get_json(&server, &format!("/v1/simulations?{query}")).await;
+        assert_eq!(code, 422, "{query}: {p}");
+        assert!(p["errors"][0]["message"].as_str().unwrap().contains("an integer in 1..=100"), "{query}: {p}");
     }
 
     // Limits are refused with the limit named.

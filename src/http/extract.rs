@@ -120,11 +120,21 @@ impl<S: Send + Sync> FromRequest<S> for RawBody {
     }
 }
 
-/// Query parameters parsed with serde; an unknown or ill-typed parameter is a 400 naming it (pointer `/name`).
+/// A query's parameters, with what each accepts beyond its type, so a value that does not parse gets the
+/// same explanation as one out of range.
+pub trait QueryParams: DeserializeOwned {
+    /// What parameter `name` accepts (e.g. `an integer in 1..=100`) when its type alone does not say.
+    fn expects(_name: &str) -> Option<String> {
+        None
+    }
+}
+
+/// Query parameters parsed with serde: an unknown or repeated parameter is a 400 `invalid-parameter`, a value
+/// that does not parse a 422 `validation`, like a value out of range; each names the parameter (`/name`).
 #[derive(Debug)]
 pub struct Params<T>(pub T);
 
-impl<S: Send + Sync, T: DeserializeOwned> FromRequestParts<S> for Params<T> {
+impl<S: Send + Sync, T: QueryParams> FromRequestParts<S> for Params<T> {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, _state: &S) -> Result<Self, Self::Rejection> {
@@ -133,13 +143,33 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequestParts<S> for Params<T> {
     }
 }
 
-/// Parses a query string into `T`, naming the failing parameter.
-pub fn parse_query<T: DeserializeOwned>(query: &str) -> Result<T, ApiError> {
+/// Parses a query string into `T`, naming the failing parameter (see [`Params`] for the statuses).
+pub fn parse_query<T: QueryParams>(query: &str) -> Result<T, ApiError> {
+    let pairs: Vec<(String, String)> = form_urlencoded::parse(query.as_bytes()).into_owned().collect();
+    let mut seen = std::collections::HashSet::new();
+    if let Some((name, _)) = pairs.iter().find(|(name, _)| !seen.insert(name.as_str())) {
+        return Err(ApiError::InvalidParameter(FieldError {
+            pointer: format!("/{name}"),
+            message: format!("{name} is given more than once; give it once"),
+        }));
+    }
     let de = serde_urlencoded::Deserializer::new(form_urlencoded::parse(query.as_bytes()));
     serde_path_to_error::deserialize(de).map_err(|e| {
-        let name = e.path().to_string();
-        let pointer = if name == "." || name.is_empty() { String::new() } else { format!("/{name}") };
-        ApiError::InvalidParameter(FieldError { pointer, message: e.into_inner().to_string() })
+        let path = e.path().to_string();
+        let message = e.into_inner().to_string();
+        // serde names an unknown field in backquotes: `unknown field `colour`, expected one of ...`.
+        if let Some(unknown) = message.strip_prefix("unknown field `").and_then(|rest| rest.split('`').next()) {
+            return ApiError::InvalidParameter(FieldError { pointer: format!("/{unknown}"), message });
+        }
+        if path == "." || path.is_empty() {
+            return ApiError::InvalidParameter(FieldError { pointer: String::new(), message });
+        }
+        let value = pairs.iter().find(|(name, _)| *name == path).map_or("", |(_, v)| v.as_str());
+        let message = match T::expects(&path) {
+            Some(expects) => format!("{path} must be {expects}; got {value:?}"),
+            None => format!("{path}={value:?} cannot be read: {message}"),
+        };
+        ApiError::Validation(vec![FieldError { pointer: format!("/{path}"), message }])
     })
 }
 
@@ -167,14 +197,27 @@ mod tests {
         kind: Option<String>,
     }
 
+    impl QueryParams for Q {
+        fn expects(name: &str) -> Option<String> {
+            (name == "limit").then(|| "an integer in 1..=100".into())
+        }
+    }
+
     #[test]
     fn query_errors_name_the_parameter() {
-        let e = parse_query::<Q>("limit=abc").unwrap_err();
-        let p = e.problem();
-        assert_eq!(p.status, 400);
-        assert_eq!(p.errors[0].pointer, "/limit");
-        let e = parse_query::<Q>("limt=3").unwrap_err();
-        assert!(e.problem().errors[0].message.contains("limt"));
+        // A value that does not parse is a 422 like one out of range, with what the parameter accepts.
+        for query in ["limit=abc", "limit=-1"] {
+            let p = parse_query::<Q>(query).unwrap_err().problem();
+            assert_eq!((p.status, p.errors[0].pointer.as_str()), (422, "/limit"), "{query}");
+            assert!(p.errors[0].message.contains("1..=100"), "{query}: {}", p.errors[0].message);
+        }
+        // An unknown or repeated parameter is a 400 naming it.
+        let p = parse_query::<Q>("limt=3").unwrap_err().problem();
+        assert_eq!((p.status, p.errors[0].pointer.as_str()), (400, "/limt"));
+        for (query, name) in [("limit=1&limit=2", "/limit"), ("kind=fft&limit=3&kind=fft", "/kind")] {
+            let p = parse_query::<Q>(query).unwrap_err().problem();
+            assert_eq!((p.status, p.errors[0].pointer.as_str()), (400, name), "{query}");
+        }
         assert!(parse_query::<Q>("limit=3&kind=fft").is_ok());
     }
 

@@ -37,6 +37,12 @@ pub struct SpectrumParams {
     pub harmonics: Option<u32>,
 }
 
+impl super::extract::QueryParams for SpectrumParams {
+    fn expects(name: &str) -> Option<String> {
+        (name == "harmonics").then(|| format!("an integer in 1..={MAX_HARMONICS}"))
+    }
+}
+
 /// Validated spectrum parameters for one job.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpectrumRequest {

@@ -61,11 +61,11 @@ fn spectrum_pointer(e: &SignalError) -> Option<String> {
             `band_origin` says where it came from (the query, the job's `plan.envelope_band_hz`, or the kurtogram when \
             the plan's band lies above Nyquist); a band is never clamped. Computed once per job and parameters, then \
             served from a cache.", body = SimulationSpectrum),
-        (status = 400, description = "The id or a parameter does not parse (e.g. unknown `kind`)", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "The id is not a UUID, or a parameter is unknown or repeated", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such simulation", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The simulation has not succeeded", body = Problem, content_type = "application/problem+json"),
         (status = 410, description = "Deleted or evicted", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Not an acceleration channel of the job, a band or `max_hz` above Nyquist, \
+        (status = 422, description = "A value that does not parse or an unknown `kind`, not an acceleration channel of the job, a band or `max_hz` above Nyquist, \
             an inverted or incomplete band, `harmonics` out of range, or a signal too short to analyse", body = Problem, content_type = "application/problem+json"),
     )
 )]
@@ -184,6 +184,12 @@ pub struct UploadParams {
     pub harmonics: Option<u32>,
     /// Refine the shaft speed from the shaft lines within +/- 3 % of nominal (default false).
     pub refine_speed: Option<bool>,
+}
+
+impl crate::http::extract::QueryParams for UploadParams {
+    fn expects(name: &str) -> Option<String> {
+        (name == "harmonics").then(|| "an integer in 1..=20".into())
+    }
 }
 
 /// Where a signal error points in a JSON analysis request.
@@ -369,11 +375,11 @@ fn upload_format(media_type: &str) -> Option<Format> {
     responses(
         (status = 200, description = "The analysis: recording provenance and unit conversion, indicators (with the \
             ISO 10816-3 zone), the spectrum, fault markers, strongest lines and the diagnosis (`diagnosis.verdict`)", body = Analysis),
-        (status = 400, description = "Malformed JSON, or a query parameter that does not parse", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "Malformed JSON, or a query parameter that is unknown, repeated or given with a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 408, description = "The body did not arrive whole within server.body_read_timeout_s", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body (or its declared Content-Length) larger than server.body_limit_bytes", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not one of the four media types", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "A missing or invalid field or parameter (unit, bearing, speed, band, variable, \
+        (status = 422, description = "A missing, unparseable or invalid field or parameter (unit, bearing, speed, band, variable, \
             column, sample rate), a file that cannot be decoded, too many samples, or a signal that cannot be analysed", body = Problem, content_type = "application/problem+json"),
     )
 )]

@@ -42,14 +42,20 @@ pub struct FrequencyParams {
     pub shaft_speed_rpm: Option<f64>,
 }
 
+impl crate::http::extract::QueryParams for FrequencyParams {
+    fn expects(name: &str) -> Option<String> {
+        (name == "shaft_speed_rpm").then(|| "a number of rpm in (0, 100000]".into())
+    }
+}
+
 /// FTF, BPFO, BPFI and BSF of a catalog bearing at a shaft speed, in Hz and in orders.
 #[utoipa::path(get, path = "/v1/bearings/{designation}/frequencies", tag = "bearings",
     params(("designation" = String, Path, description = "Designation or alias"), FrequencyParams),
     responses(
         (status = 200, description = "The frequencies", body = BearingFrequencies),
-        (status = 400, description = "shaft_speed_rpm does not parse", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "An unknown or repeated parameter", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "Not in the catalog", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "shaft_speed_rpm missing, not positive or too large", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "shaft_speed_rpm missing, not a number, not positive or too large", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn get_frequencies(
     Path(designation): Path<String>,

@@ -2,7 +2,7 @@
 
 use crate::http::error::ApiError;
 use crate::http::events::{follow_events, last_possible_event_id};
-use crate::http::extract::{JsonBody, Params, parse_job_id};
+use crate::http::extract::{JsonBody, Params, QueryParams, parse_job_id};
 use crate::http::problem::Problem;
 use crate::http::series::{
     CsvEncoder, Encoder, NdjsonEncoder, Selection, SeriesFormat, WavEncoder, channel_body, follow, write_json_document,
@@ -134,13 +134,20 @@ pub struct ListParams {
     pub status: Option<JobStatus>,
 }
 
+impl QueryParams for ListParams {
+    fn expects(name: &str) -> Option<String> {
+        (name == "limit").then(|| format!("an integer in 1..={MAX_PAGE}"))
+    }
+}
+
 /// Lists simulations, newest first.
 #[utoipa::path(
     get, path = "/v1/simulations", tag = "simulations", params(ListParams),
     responses(
         (status = 200, description = "One page, newest first", body = SimulationList),
-        (status = 400, description = "A parameter does not parse (bad cursor, unknown status)", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "limit outside 1..=100", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "An unknown or repeated parameter", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A value that does not parse or is out of range (limit outside 1..=100, unknown \
+            status, a cursor that is no next_cursor)", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn list_simulations(
@@ -151,16 +158,16 @@ pub async fn list_simulations(
     if !(1..=MAX_PAGE).contains(&limit) {
         return Err(ApiError::Validation(vec![FieldError {
             pointer: "/limit".into(),
-            message: format!("{limit} is outside 1..={MAX_PAGE}"),
+            message: format!("limit must be an integer in 1..={MAX_PAGE}; got {limit}"),
         }]));
     }
     let cursor = match params.cursor.as_deref() {
         None => None,
         Some(text) => Some(parse_job_id(text).map_err(|_| {
-            ApiError::InvalidParameter(FieldError {
+            ApiError::Validation(vec![FieldError {
                 pointer: "/cursor".into(),
                 message: format!("{text:?} is not a cursor: pass the next_cursor of a previous page"),
-            })
+            }])
         })?),
     };
     let page = app.store().list(&ListQuery { limit, cursor, status: params.status });
@@ -229,6 +236,8 @@ pub struct SeriesParams {
     pub end_s: Option<f64>,
 }
 
+impl QueryParams for SeriesParams {}
+
 /// The signal, streamed chunk by chunk; while the job runs, NDJSON and CSV follow it live to its end.
 #[utoipa::path(
     get, path = "/v1/simulations/{id}/series", tag = "simulations",
@@ -245,11 +254,12 @@ pub struct SeriesParams {
                 (Object = "application/json"),
                 (Vec<u8> = "audio/wav"),
             )),
-        (status = 400, description = "The id or a parameter does not parse (e.g. unknown format)", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "The id is not a UUID, or a parameter is unknown or repeated", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such simulation", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "`json` or `wav` asked of a job that has not finished", body = Problem, content_type = "application/problem+json"),
         (status = 410, description = "Deleted or evicted", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Unknown channel, window outside the signal, or a sample rate WAV cannot carry", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A value that does not parse (e.g. unknown format), unknown channel, window outside \
+            the signal, or a sample rate WAV cannot carry", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn get_series(
@@ -325,6 +335,8 @@ pub async fn get_series(
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EventsParams {}
+
+impl QueryParams for EventsParams {}
 
 /// Server-Sent Events of a simulation: `progress`, `chunk`, then `done` or `error`.
 #[utoipa::path(
