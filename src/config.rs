@@ -42,6 +42,8 @@ pub struct ServerConfig {
     pub shutdown_grace_s: f64,
     /// Interval of SSE keep-alive comments (s).
     pub sse_keepalive_s: f64,
+    /// Origins browsers may call the API from (`["*"]`: any); empty: no CORS headers at all.
+    pub cors_allow_origins: Vec<String>,
 }
 
 /// How logs are written.
@@ -187,6 +189,21 @@ impl Config {
         if !(self.server.sse_keepalive_s.is_finite() && self.server.sse_keepalive_s > 0.0) {
             return bad("server.sse_keepalive_s", "must be a positive number");
         }
+        let origins = &self.server.cors_allow_origins;
+        if origins.len() > 1 && origins.iter().any(|o| o == "*") {
+            return bad("server.cors_allow_origins", "\"*\" allows every origin and must stand alone");
+        }
+        for origin in origins.iter().filter(|o| o.as_str() != "*") {
+            let scheme_ok = origin.starts_with("http://") || origin.starts_with("https://");
+            if !scheme_ok || origin.ends_with('/') || axum::http::HeaderValue::from_str(origin).is_err() {
+                return bad(
+                    "server.cors_allow_origins",
+                    &format!(
+                        "{origin:?} is not an origin (scheme://host[:port], no path), e.g. \"https://dash.example.com\""
+                    ),
+                );
+            }
+        }
         if self.jobs.queue_capacity == 0 {
             return bad("jobs.queue_capacity", "must be at least 1");
         }
@@ -249,6 +266,21 @@ mod tests {
         assert!(err.contains("jobs.queue_capacity"), "{err}");
 
         assert!(Config::load_with(Some(&dir.path().join("missing.toml")), false).is_err());
+
+        for (origins, ok) in [
+            ("[\"*\"]", true),
+            ("[\"https://dash.example.com\", \"http://localhost:3000\"]", true),
+            ("[\"*\", \"https://dash.example.com\"]", false),
+            ("[\"https://dash.example.com/\"]", false),
+            ("[\"dash.example.com\"]", false),
+        ] {
+            std::fs::write(&path, format!("[server]\ncors_allow_origins = {origins}\n")).unwrap();
+            let loaded = Config::load_with(Some(&path), false);
+            assert_eq!(loaded.is_ok(), ok, "{origins}: {loaded:?}");
+            if let Err(e) = loaded {
+                assert!(e.to_string().contains("server.cors_allow_origins"), "{e}");
+            }
+        }
     }
 
     #[test]

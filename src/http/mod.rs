@@ -21,11 +21,14 @@ pub use state::{AppState, WorkFactory};
 
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
-use axum::http::{HeaderValue, header};
+use axum::http::uri::PathAndQuery;
+use axum::http::{HeaderName, HeaderValue, Method, Uri, header};
 use axum::response::{IntoResponse, Response};
 use routes::{analysis, catalog, ops, simulations};
 use std::sync::OnceLock;
+use tower::ServiceExt;
 use tower_http::compression::CompressionLayer;
+use tower_http::cors::{AllowOrigin, CorsLayer};
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::trace::{DefaultOnResponse, TraceLayer};
 use utoipa::OpenApi;
@@ -99,8 +102,65 @@ async fn openapi_json() -> Response {
     response
 }
 
-/// The whole service: documented routes, `/docs`, problem+json for every error, request ids, tracing, metrics.
+/// CORS for the configured origins, or none when the list is empty (config checks each origin).
+fn cors_layer(origins: &[String]) -> Option<CorsLayer> {
+    let allow = match origins {
+        [] => return None,
+        [any] if any == "*" => AllowOrigin::any(),
+        list => AllowOrigin::list(list.iter().filter_map(|o| HeaderValue::from_str(o).ok())),
+    };
+    let request_id = HeaderName::from_static("x-request-id");
+    Some(
+        CorsLayer::new()
+            .allow_origin(allow)
+            .allow_methods([Method::GET, Method::POST, Method::DELETE])
+            .allow_headers([
+                header::CONTENT_TYPE,
+                HeaderName::from_static("idempotency-key"),
+                HeaderName::from_static("last-event-id"),
+                request_id.clone(),
+            ])
+            .expose_headers([
+                header::LOCATION,
+                header::RETRY_AFTER,
+                header::CONTENT_TYPE,
+                header::CONTENT_DISPOSITION,
+                HeaderName::from_static("idempotent-replayed"),
+                request_id,
+            ])
+            .max_age(std::time::Duration::from_secs(600)),
+    )
+}
+
+/// `/v1/simulations/` is `/v1/simulations`: trailing slashes are dropped before routing, except on `/docs/`,
+/// the page's own address (`/docs` redirects there).
+fn trim_trailing_slash(mut request: axum::extract::Request) -> axum::extract::Request {
+    let path = request.uri().path();
+    if path.len() <= 1 || !path.ends_with('/') || path == "/docs/" {
+        return request;
+    }
+    let trimmed = match path.trim_end_matches('/') {
+        "" => "/",
+        t => t,
+    };
+    let target = match request.uri().query() {
+        Some(query) => format!("{trimmed}?{query}"),
+        None => trimmed.to_string(),
+    };
+    let mut parts = request.uri().clone().into_parts();
+    if let Ok(path_and_query) = PathAndQuery::try_from(target) {
+        parts.path_and_query = Some(path_and_query);
+        if let Ok(uri) = Uri::from_parts(parts) {
+            *request.uri_mut() = uri;
+        }
+    }
+    request
+}
+
+/// The whole service: documented routes, `/docs`, problem+json for every error, request ids, tracing, metrics,
+/// CORS when configured, trailing slashes ignored.
 pub fn app(state: AppState) -> Router {
+    let cors = cors_layer(&state.config().server.cors_allow_origins);
     let limit = state.config().server.body_limit_bytes;
     let body_read_timeout = std::time::Duration::from_secs_f64(state.config().server.body_read_timeout_s);
     let (api, _) = documented_routes();
@@ -111,7 +171,8 @@ pub fn app(state: AppState) -> Router {
             tracing::info_span!("request", method = %request.method(), path = %request.uri().path(), request_id = %id)
         })
         .on_response(DefaultOnResponse::new().level(tracing::Level::INFO));
-    api.merge(Router::from(docs))
+    let service = api
+        .merge(Router::from(docs))
         .fallback(middleware::route_not_found)
         .method_not_allowed_fallback(middleware::method_not_allowed)
         .route_layer(axum::middleware::from_fn(middleware::expose_matched_path))
@@ -124,8 +185,12 @@ pub fn app(state: AppState) -> Router {
         .layer(CompressionLayer::new())
         .layer(PropagateRequestIdLayer::x_request_id())
         .layer(trace)
-        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
-        .with_state(state)
+        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid));
+    let service = match cors {
+        Some(cors) => service.layer(cors),
+        None => service,
+    };
+    Router::new().fallback_service(service.with_state(state).map_request(trim_trailing_slash))
 }
 
 #[cfg(test)]
