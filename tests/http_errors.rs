@@ -486,9 +486,24 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
         assert!(p["errors"][0]["message"].as_str().unwrap().contains("an integer in 1..=100"), "{query}: {p}");
     }
 
-    // Limits are refused with the limit named.
+    // Limits are refused with the limit named, by its config key and value.
     let (_, p) = post(&server, &json!({"output": {"duration_s": 1000}})).await;
     assert!(p["errors"][0]["message"].as_str().unwrap().contains("20"), "{p}");
+    let eight = ["accel_x", "accel_y", "vel_x", "vel_y", "disp_x", "disp_y", "fault_size_mm", "accel_x"];
+    for (request, name, limit) in [
+        (json!({"output": {"duration_s": 21}}), "limits.max_duration_s", 20.0),
+        (json!({"output": {"duration_s": 20}, "solver": {"time_step_s": 1e-8}}), "limits.max_steps_per_job", 5e7),
+        (json!({"output": {"sample_rate_hz": 1e7}}), "limits.max_sample_rate_hz", 204800.0),
+        (json!({"output": {"sample_rate_hz": 10}}), "limits.min_sample_rate_hz", 1000.0),
+        (json!({"output": {"settle_s": 3}}), "limits.max_settle_s", 2.0),
+        (json!({"output": {"channels": eight}}), "limits.max_channels", 7.0),
+    ] {
+        let (code, p) = post(&server, &request).await;
+        assert_eq!((code, p["limit_name"].as_str(), p["limit"].as_f64()), (422, Some(name), Some(limit)), "{p}");
+        assert_eq!(p["type"], "https://spall.dev/problems/validation", "{p}");
+    }
+    let (_, p) = post(&server, &json!({"output": {"duration_s": 0}})).await;
+    assert!(p.get("limit_name").is_none(), "a zero duration is no limit: {p}");
     let big = server
         .client
         .post(server.url("/v1/simulations"))

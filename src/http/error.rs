@@ -17,6 +17,16 @@ pub enum ApiError {
     /// Fields are well-formed but invalid (range, consistency, limits).
     #[error("{} field(s) invalid", .0.len())]
     Validation(Vec<FieldError>),
+    /// Fields go beyond a configured limit (duration, steps, sample rate, channels, upload samples).
+    #[error("{} field(s) beyond {limit_name}", errors.len())]
+    OverLimit {
+        /// The fields at fault.
+        errors: Vec<FieldError>,
+        /// The config key of the limit.
+        limit_name: &'static str,
+        /// Its value.
+        limit: f64,
+    },
     /// A query or path parameter does not parse.
     #[error("{}", .0.message)]
     InvalidParameter(FieldError),
@@ -109,6 +119,7 @@ impl ApiError {
         match self {
             Self::MalformedBody(_) | Self::InvalidParameter(_) => StatusCode::BAD_REQUEST,
             Self::Validation(_)
+            | Self::OverLimit { .. }
             | Self::IdempotencyConflict(_)
             | Self::OverStoreBudget { .. }
             | Self::Unanalysable(_) => StatusCode::UNPROCESSABLE_ENTITY,
@@ -145,6 +156,11 @@ impl ApiError {
                         many => format!("{} fields are invalid", many.len()),
                     },
                 )
+            },
+            Self::OverLimit { errors, limit_name, limit } => Problem {
+                limit_name: Some((*limit_name).into()),
+                limit: Some(*limit),
+                ..Self::Validation(errors.clone()).problem()
             },
             Self::InvalidParameter(e) => Problem {
                 errors: vec![e.clone()],

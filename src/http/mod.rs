@@ -4,6 +4,7 @@ pub mod analysis_runner;
 pub mod error;
 pub mod events;
 pub mod extract;
+pub mod limits;
 pub mod metrics;
 pub mod middleware;
 pub mod problem;

@@ -223,10 +223,14 @@ fn unit_of(text: &str, pointer: &str) -> Result<Unit, FieldError> {
 }
 
 fn too_many_samples(samples: usize, limit: usize, pointer: &str) -> ApiError {
-    ApiError::Validation(vec![FieldError {
-        pointer: pointer.into(),
-        message: format!("{samples} samples exceeds limits.max_upload_samples = {limit}"),
-    }])
+    ApiError::OverLimit {
+        errors: vec![FieldError {
+            pointer: pointer.into(),
+            message: format!("{samples} samples exceeds limits.max_upload_samples = {limit}"),
+        }],
+        limit_name: "limits.max_upload_samples",
+        limit: limit as f64,
+    }
 }
 
 /// A decoded-and-analysed recording, or the signal error and where it points.

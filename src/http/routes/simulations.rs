@@ -98,7 +98,10 @@ pub async fn create_simulation(
     let simulation = tokio::task::spawn_blocking(move || normalize(&request, &limits))
         .await
         .map_err(|e| ApiError::Internal(format!("normalisation task failed: {e}")))?
-        .map_err(ApiError::Validation)?;
+        .map_err(|errors| match crate::http::limits::limit_behind(&errors, &app.config().limits) {
+            Some(hit) => ApiError::OverLimit { errors, limit_name: hit.name, limit: hit.value },
+            None => ApiError::Validation(errors),
+        })?;
     let config = &simulation.config;
     let plan = SeriesPlan {
         channels: config.output.channels.iter().map(|c| c.name().to_string()).collect(),
