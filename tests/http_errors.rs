@@ -247,12 +247,22 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
         case("unknown id", "GET", format!("/v1/simulations/{unknown_id}"), 404, "not-found"),
         at(case("bad id on delete", "DELETE", "/v1/simulations/42", 400, "invalid-parameter"), "/id"),
         at(case("limit zero", "GET", "/v1/simulations?limit=0", 422, "validation"), "/limit"),
-        at(case("limit not a number", "GET", "/v1/simulations?limit=abc", 400, "invalid-parameter"), "/limit"),
-        at(case("bad cursor", "GET", "/v1/simulations?cursor=zzz", 400, "invalid-parameter"), "/cursor"),
-        at(case("unknown status filter", "GET", "/v1/simulations?status=done", 400, "invalid-parameter"), "/status"),
-        case("unknown list parameter", "GET", "/v1/simulations?colour=red", 400, "invalid-parameter"),
+        at(case("limit not a number", "GET", "/v1/simulations?limit=abc", 422, "validation"), "/limit"),
+        at(case("negative limit", "GET", "/v1/simulations?limit=-1", 422, "validation"), "/limit"),
+        at(case("bad cursor", "GET", "/v1/simulations?cursor=zzz", 422, "validation"), "/cursor"),
+        at(case("unknown status filter", "GET", "/v1/simulations?status=done", 422, "validation"), "/status"),
+        at(case("unknown list parameter", "GET", "/v1/simulations?colour=red", 400, "invalid-parameter"), "/colour"),
+        at(case("repeated limit", "GET", "/v1/simulations?limit=1&limit=2", 400, "invalid-parameter"), "/limit"),
+        at(
+            case("repeated status", "GET", "/v1/simulations?status=running&status=queued", 400, "invalid-parameter"),
+            "/status",
+        ),
         // Series
-        at(case("bad format", "GET", format!("{series}?format=mp3"), 400, "invalid-parameter"), "/format"),
+        at(case("bad format", "GET", format!("{series}?format=mp3"), 422, "validation"), "/format"),
+        at(
+            case("repeated format", "GET", format!("{series}?format=csv&format=csv"), 400, "invalid-parameter"),
+            "/format",
+        ),
         at(case("channel not in the job", "GET", format!("{series}?channels=accel_q"), 422, "validation"), "/channels"),
         at(
             case("channel listed twice", "GET", format!("{series}?channels=accel_x,accel_x"), 422, "validation"),
@@ -261,7 +271,7 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
         at(case("negative start", "GET", format!("{series}?start_s=-1"), 422, "validation"), "/start_s"),
         at(case("end before start", "GET", format!("{series}?start_s=0.05&end_s=0.01"), 422, "validation"), "/end_s"),
         at(case("end past the signal", "GET", format!("{series}?end_s=100"), 422, "validation"), "/end_s"),
-        at(case("start not a number", "GET", format!("{series}?start_s=soon"), 400, "invalid-parameter"), "/start_s"),
+        at(case("start not a number", "GET", format!("{series}?start_s=soon"), 422, "validation"), "/start_s"),
         case("series of an unknown job", "GET", format!("/v1/simulations/{unknown_id}/series"), 404, "not-found"),
         Case {
             headers: vec![("Last-Event-ID", "abc".into())],
@@ -298,10 +308,8 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
         ),
         at(case("max_hz above Nyquist", "GET", format!("{spectrum}?max_hz=13000"), 422, "validation"), "/max_hz"),
         at(case("zero harmonics", "GET", format!("{spectrum}?harmonics=0"), 422, "validation"), "/harmonics"),
-        at(
-            case("harmonics not a number", "GET", format!("{spectrum}?harmonics=all"), 400, "invalid-parameter"),
-            "/harmonics",
-        ),
+        at(case("harmonics not a number", "GET", format!("{spectrum}?harmonics=all"), 422, "validation"), "/harmonics"),
+        at(case("repeated kind", "GET", format!("{spectrum}?kind=fft&kind=fft"), 400, "invalid-parameter"), "/kind"),
         case("unknown spectrum parameter", "GET", format!("{spectrum}?window=hann"), 400, "invalid-parameter"),
         case("spectrum of an unknown job", "GET", format!("/v1/simulations/{unknown_id}/spectrum"), 404, "not-found"),
         // Analyses
@@ -417,8 +425,8 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
                 "speed not a number",
                 "GET",
                 "/v1/bearings/UER204/frequencies?shaft_speed_rpm=fast",
-                400,
-                "invalid-parameter",
+                422,
+                "validation",
             ),
             "/shaft_speed_rpm",
         ),
@@ -471,9 +479,31 @@ async fn bad_requests_get_the_right_problem_and_the_server_keeps_serving() {
         assert_eq!(health.status(), 200, "after {}", c.name);
     }
 
-    // Limits are refused with the limit named.
+    // A value that does not parse and one out of range get the same explanation, with the range.
+    for query in ["limit=-1", "limit=0", "limit=abc"] {
+        let (code, p) = get_json(&server, &format!("/v1/simulations?{query}")).await;
+        assert_eq!(code, 422, "{query}: {p}");
+        assert!(p["errors"][0]["message"].as_str().unwrap().contains("an integer in 1..=100"), "{query}: {p}");
+    }
+
+    // Limits are refused with the limit named, by its config key and value.
     let (_, p) = post(&server, &json!({"output": {"duration_s": 1000}})).await;
     assert!(p["errors"][0]["message"].as_str().unwrap().contains("20"), "{p}");
+    let eight = ["accel_x", "accel_y", "vel_x", "vel_y", "disp_x", "disp_y", "fault_size_mm", "accel_x"];
+    for (request, name, limit) in [
+        (json!({"output": {"duration_s": 21}}), "limits.max_duration_s", 20.0),
+        (json!({"output": {"duration_s": 20}, "solver": {"time_step_s": 1e-8}}), "limits.max_steps_per_job", 5e7),
+        (json!({"output": {"sample_rate_hz": 1e7}}), "limits.max_sample_rate_hz", 204800.0),
+        (json!({"output": {"sample_rate_hz": 10}}), "limits.min_sample_rate_hz", 1000.0),
+        (json!({"output": {"settle_s": 3}}), "limits.max_settle_s", 2.0),
+        (json!({"output": {"channels": eight}}), "limits.max_channels", 7.0),
+    ] {
+        let (code, p) = post(&server, &request).await;
+        assert_eq!((code, p["limit_name"].as_str(), p["limit"].as_f64()), (422, Some(name), Some(limit)), "{p}");
+        assert_eq!(p["type"], "https://spall.dev/problems/validation", "{p}");
+    }
+    let (_, p) = post(&server, &json!({"output": {"duration_s": 0}})).await;
+    assert!(p.get("limit_name").is_none(), "a zero duration is no limit: {p}");
     let big = server
         .client
         .post(server.url("/v1/simulations"))

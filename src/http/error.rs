@@ -17,6 +17,16 @@ pub enum ApiError {
     /// Fields are well-formed but invalid (range, consistency, limits).
     #[error("{} field(s) invalid", .0.len())]
     Validation(Vec<FieldError>),
+    /// Fields go beyond a configured limit (duration, steps, sample rate, channels, upload samples).
+    #[error("{} field(s) beyond {limit_name}", errors.len())]
+    OverLimit {
+        /// The fields at fault.
+        errors: Vec<FieldError>,
+        /// The config key of the limit.
+        limit_name: &'static str,
+        /// Its value.
+        limit: f64,
+    },
     /// A query or path parameter does not parse.
     #[error("{}", .0.message)]
     InvalidParameter(FieldError),
@@ -33,6 +43,12 @@ pub enum ApiError {
     PayloadTooLarge {
         /// The limit (bytes).
         limit: usize,
+    },
+    /// The body did not arrive whole within `server.body_read_timeout_s`.
+    #[error("the request body did not arrive within {timeout_s} s")]
+    BodyReadTimeout {
+        /// The timeout (s).
+        timeout_s: f64,
     },
     /// No such job.
     #[error("no simulation {0}")]
@@ -86,9 +102,12 @@ pub enum ApiError {
     /// The signal cannot be analysed, for a reason no parameter is at fault for (e.g. too short, constant).
     #[error("{0}")]
     Unanalysable(String),
-    /// The service is shutting down.
-    #[error("the service is shutting down")]
-    Draining,
+    /// The service is shutting down: it finishes its jobs but takes no new ones.
+    #[error("the service is shutting down and takes no new simulations; retry in {retry_after_s} s (another instance)")]
+    Draining {
+        /// Retry-After seconds.
+        retry_after_s: u64,
+    },
     /// A bug; the detail is logged, never shown.
     #[error("internal error: {0}")]
     Internal(String),
@@ -100,17 +119,19 @@ impl ApiError {
         match self {
             Self::MalformedBody(_) | Self::InvalidParameter(_) => StatusCode::BAD_REQUEST,
             Self::Validation(_)
+            | Self::OverLimit { .. }
             | Self::IdempotencyConflict(_)
             | Self::OverStoreBudget { .. }
             | Self::Unanalysable(_) => StatusCode::UNPROCESSABLE_ENTITY,
             Self::UnsupportedMediaType { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             Self::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+            Self::BodyReadTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
             Self::JobNotFound(_) | Self::BearingNotFound(_) | Self::RouteNotFound(_) => StatusCode::NOT_FOUND,
             Self::JobGone(_) => StatusCode::GONE,
             Self::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
             Self::JobConflict { .. } => StatusCode::CONFLICT,
             Self::QueueFull { .. } => StatusCode::TOO_MANY_REQUESTS,
-            Self::Draining => StatusCode::SERVICE_UNAVAILABLE,
+            Self::Draining { .. } => StatusCode::SERVICE_UNAVAILABLE,
             Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -136,6 +157,11 @@ impl ApiError {
                     },
                 )
             },
+            Self::OverLimit { errors, limit_name, limit } => Problem {
+                limit_name: Some((*limit_name).into()),
+                limit: Some(*limit),
+                ..Self::Validation(errors.clone()).problem()
+            },
             Self::InvalidParameter(e) => Problem {
                 errors: vec![e.clone()],
                 ..Problem::new("invalid-parameter", "A parameter cannot be read", status, detail)
@@ -147,6 +173,11 @@ impl ApiError {
                 limit_name: Some("server.body_limit_bytes".into()),
                 limit: Some(*limit as f64),
                 ..Problem::new("payload-too-large", "The request body is too large", status, detail)
+            },
+            Self::BodyReadTimeout { timeout_s } => Problem {
+                limit_name: Some("server.body_read_timeout_s".into()),
+                limit: Some(*timeout_s),
+                ..Problem::new("body-timeout", "The request body did not arrive in time", status, detail)
             },
             Self::JobNotFound(_) => Problem::new("not-found", "No such simulation", status, detail),
             Self::JobGone(_) => Problem::new("gone", "The simulation is gone", status, detail),
@@ -179,7 +210,10 @@ impl ApiError {
             Self::Unanalysable(_) => {
                 Problem::new("unanalysable-signal", "The signal cannot be analysed", status, detail)
             }
-            Self::Draining => Problem::new("unavailable", "Shutting down", status, detail),
+            Self::Draining { retry_after_s } => Problem {
+                retry_after_s: Some(*retry_after_s),
+                ..Problem::new("unavailable", "Shutting down", status, detail)
+            },
             Self::Internal(_) => {
                 Problem::new("internal", "Internal error", status, "an internal error occurred; it has been logged")
             }
@@ -208,11 +242,12 @@ impl From<StoreError> for ApiError {
     }
 }
 
-impl From<SubmitError> for ApiError {
-    fn from(e: SubmitError) -> Self {
+impl ApiError {
+    /// A refused submission; `draining_retry_after_s` is what a client is told to wait when shutdown began.
+    pub fn from_submit(e: SubmitError, draining_retry_after_s: u64) -> Self {
         match e {
             SubmitError::QueueFull { capacity, retry_after_s } => Self::QueueFull { capacity, retry_after_s },
-            SubmitError::Draining => Self::Draining,
+            SubmitError::Draining => Self::Draining { retry_after_s: draining_retry_after_s },
             SubmitError::IdempotencyConflict { key } => Self::IdempotencyConflict(key),
             SubmitError::OverBudget { bytes, limit } => Self::OverStoreBudget { bytes, limit },
             SubmitError::Store(e) => e.into(),

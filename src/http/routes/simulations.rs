@@ -1,8 +1,8 @@
 //! `/v1/simulations`: create (validate, enqueue), list, status, cancel/delete, series, events.
 
 use crate::http::error::ApiError;
-use crate::http::events::follow_events;
-use crate::http::extract::{JsonBody, Params, parse_job_id};
+use crate::http::events::{follow_events, last_possible_event_id};
+use crate::http::extract::{JsonBody, Params, QueryParams, parse_job_id};
 use crate::http::problem::Problem;
 use crate::http::series::{
     CsvEncoder, Encoder, NdjsonEncoder, Selection, SeriesFormat, WavEncoder, channel_body, follow, write_json_document,
@@ -70,12 +70,15 @@ fn accepted(record: &crate::store::JobRecord, replayed: bool) -> Response {
         (status = 202, description = "Queued (or, with a known Idempotency-Key, the earlier job)", body = SimulationStatus,
             headers(("Location" = String, description = "The job's status URL"))),
         (status = 400, description = "Malformed JSON or a bad Idempotency-Key", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body larger than server.body_limit_bytes", body = Problem, content_type = "application/problem+json"),
+        (status = 408, description = "The body did not arrive whole within server.body_read_timeout_s", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body (or its declared Content-Length) larger than server.body_limit_bytes", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Content-Type is not application/json", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid fields, unknown fields, a limit exceeded, or an Idempotency-Key reused with another body", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "Queue full; retry after Retry-After seconds", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u64, description = "Seconds"))),
-        (status = 503, description = "Shutting down", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "Shutting down: running jobs finish, new ones are refused; retry after \
+            Retry-After seconds (another instance)", body = Problem, content_type = "application/problem+json",
+            headers(("Retry-After" = u64, description = "Seconds"))),
     )
 )]
 pub async fn create_simulation(
@@ -83,6 +86,11 @@ pub async fn create_simulation(
     headers: HeaderMap,
     body: JsonBody<SimulationRequest>,
 ) -> Result<Response, ApiError> {
+    let retry_after_s = app.config().jobs.retry_after_s;
+    // Refused before the solver work of normalising: a draining instance takes no new jobs.
+    if app.queue().is_draining() {
+        return Err(ApiError::Draining { retry_after_s });
+    }
     let request = body.value;
     let tag = idempotency_tag(&headers, &request)?;
     let limits = app.config().limits.simulation_limits();
@@ -90,7 +98,10 @@ pub async fn create_simulation(
     let simulation = tokio::task::spawn_blocking(move || normalize(&request, &limits))
         .await
         .map_err(|e| ApiError::Internal(format!("normalisation task failed: {e}")))?
-        .map_err(ApiError::Validation)?;
+        .map_err(|errors| match crate::http::limits::limit_behind(&errors, &app.config().limits) {
+            Some(hit) => ApiError::OverLimit { errors, limit_name: hit.name, limit: hit.value },
+            None => ApiError::Validation(errors),
+        })?;
     let config = &simulation.config;
     let plan = SeriesPlan {
         channels: config.output.channels.iter().map(|c| c.name().to_string()).collect(),
@@ -107,7 +118,7 @@ pub async fn create_simulation(
         idempotency: tag,
     };
     let work = app.work_for(&simulation);
-    match app.queue().submit(job, work)? {
+    match app.queue().submit(job, work).map_err(|e| ApiError::from_submit(e, retry_after_s))? {
         Submitted::Created(record) => Ok(accepted(&record, false)),
         Submitted::Existing(record) => Ok(accepted(&record, true)),
     }
@@ -126,13 +137,20 @@ pub struct ListParams {
     pub status: Option<JobStatus>,
 }
 
+impl QueryParams for ListParams {
+    fn expects(name: &str) -> Option<String> {
+        (name == "limit").then(|| format!("an integer in 1..={MAX_PAGE}"))
+    }
+}
+
 /// Lists simulations, newest first.
 #[utoipa::path(
     get, path = "/v1/simulations", tag = "simulations", params(ListParams),
     responses(
         (status = 200, description = "One page, newest first", body = SimulationList),
-        (status = 400, description = "A parameter does not parse (bad cursor, unknown status)", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "limit outside 1..=100", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "An unknown or repeated parameter", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A value that does not parse or is out of range (limit outside 1..=100, unknown \
+            status, a cursor that is no next_cursor)", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn list_simulations(
@@ -143,16 +161,16 @@ pub async fn list_simulations(
     if !(1..=MAX_PAGE).contains(&limit) {
         return Err(ApiError::Validation(vec![FieldError {
             pointer: "/limit".into(),
-            message: format!("{limit} is outside 1..={MAX_PAGE}"),
+            message: format!("limit must be an integer in 1..={MAX_PAGE}; got {limit}"),
         }]));
     }
     let cursor = match params.cursor.as_deref() {
         None => None,
         Some(text) => Some(parse_job_id(text).map_err(|_| {
-            ApiError::InvalidParameter(FieldError {
+            ApiError::Validation(vec![FieldError {
                 pointer: "/cursor".into(),
                 message: format!("{text:?} is not a cursor: pass the next_cursor of a previous page"),
-            })
+            }])
         })?),
     };
     let page = app.store().list(&ListQuery { limit, cursor, status: params.status });
@@ -221,6 +239,8 @@ pub struct SeriesParams {
     pub end_s: Option<f64>,
 }
 
+impl QueryParams for SeriesParams {}
+
 /// The signal, streamed chunk by chunk; while the job runs, NDJSON and CSV follow it live to its end.
 #[utoipa::path(
     get, path = "/v1/simulations/{id}/series", tag = "simulations",
@@ -237,11 +257,12 @@ pub struct SeriesParams {
                 (Object = "application/json"),
                 (Vec<u8> = "audio/wav"),
             )),
-        (status = 400, description = "The id or a parameter does not parse (e.g. unknown format)", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "The id is not a UUID, or a parameter is unknown or repeated", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such simulation", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "`json` or `wav` asked of a job that has not finished", body = Problem, content_type = "application/problem+json"),
         (status = 410, description = "Deleted or evicted", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Unknown channel, window outside the signal, or a sample rate WAV cannot carry", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A value that does not parse (e.g. unknown format), unknown channel, window outside \
+            the signal, or a sample rate WAV cannot carry", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn get_series(
@@ -313,18 +334,27 @@ pub async fn get_series(
     Ok(response)
 }
 
+/// Query of the event stream: it takes none, but an unknown parameter is refused rather than ignored.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EventsParams {}
+
+impl QueryParams for EventsParams {}
+
 /// Server-Sent Events of a simulation: `progress`, `chunk`, then `done` or `error`.
 #[utoipa::path(
     get, path = "/v1/simulations/{id}/events", tag = "simulations",
     params(
         ("id" = String, Path, description = "Simulation id (UUID)"),
-        ("Last-Event-ID" = Option<String>, Header, description = "Resume after this event id (an integer)"),
+        ("Last-Event-ID" = Option<String>, Header, description = "Resume after this event id: an integer the \
+            stream sent (at most the last chunk's id, or the `done`/`error` id once the job ended)"),
     ),
     responses(
         (status = 200, description = "An event stream. `chunk` (id = index + 1): {index, start_sample, samples}; \
             `progress`: {status, progress, eta_s}; `done`: {status, samples, chunks}; `error`: a problem document. \
             Keep-alive comments every server.sse_keepalive_s.", content_type = "text/event-stream", body = String),
-        (status = 400, description = "The id or Last-Event-ID does not parse", body = Problem, content_type = "application/problem+json"),
+        (status = 400, description = "The id or Last-Event-ID does not parse, Last-Event-ID is beyond what the \
+            stream can have sent, or a query parameter was given (the stream takes none)", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such simulation", body = Problem, content_type = "application/problem+json"),
         (status = 410, description = "Deleted or evicted", body = Problem, content_type = "application/problem+json"),
     )
@@ -332,19 +362,28 @@ pub async fn get_series(
 pub async fn get_events(
     State(app): State<AppState>,
     Path(id): Path<String>,
+    Params(EventsParams {}): Params<EventsParams>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
     app.store().get(id)?;
+    let bad_id = |message: String| ApiError::InvalidParameter(FieldError { pointer: "/Last-Event-ID".into(), message });
     let last = match headers.get("last-event-id") {
         None => 0,
-        Some(v) => v.to_str().ok().and_then(|s| s.trim().parse::<u64>().ok()).ok_or_else(|| {
-            ApiError::InvalidParameter(FieldError {
-                pointer: "/Last-Event-ID".into(),
-                message: "Last-Event-ID must be an event id this stream sent (an integer)".into(),
-            })
-        })?,
+        Some(v) => v
+            .to_str()
+            .ok()
+            .and_then(|s| s.trim().parse::<u64>().ok())
+            .ok_or_else(|| bad_id("Last-Event-ID must be an event id this stream sent (an integer)".into()))?,
     };
+    // Ids only grow while the job runs, so a bound read now holds for the whole stream.
+    let possible = last_possible_event_id(app.store().as_ref(), id)?;
+    if last > possible {
+        return Err(bad_id(format!(
+            "Last-Event-ID must be an event id this stream sent: {last} is beyond the last one it can have sent \
+             ({possible})"
+        )));
+    }
     let (tx, rx) = tokio::sync::mpsc::channel(16);
     tokio::spawn(follow_events(app.store().clone(), id, last, tx));
     let keepalive = Duration::from_secs_f64(app.config().server.sse_keepalive_s);
