@@ -179,8 +179,9 @@ fn analyze_a_wav_recording_and_refuse_a_contradicting_rate() {
 
 #[test]
 fn analyze_refuses_missing_and_corrupt_files() {
+    // A file that is not there is bad input, exit 2, as `spall simulate --request` gives.
     let o = spall(&["analyze", "/nonexistent/x.mat", "--bearing", "UER204", "--rpm", "2100", "--unit", "g"]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("/nonexistent/x.mat"), "{}", stderr(&o));
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("garbage.mat");

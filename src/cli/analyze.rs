@@ -69,18 +69,13 @@ pub fn run(args: AnalyzeArgs) -> ExitCode {
             eprintln!("spall analyze: {message}");
             ExitCode::from(2)
         }
-        Err(Failure::Io(message)) => {
-            eprintln!("spall analyze: {message}");
-            ExitCode::FAILURE
-        }
     }
 }
 
 enum Failure {
-    /// The arguments or the file's contents are wrong.
+    /// The arguments, the file (missing, unreadable) or its contents are wrong: exit code 2,
+    /// as `spall simulate` gives for a request it cannot read.
     Input(String),
-    /// The file cannot be read.
-    Io(String),
 }
 
 /// The command-line flag that sets a parameter, for error messages.
@@ -133,11 +128,11 @@ fn analyze_file(args: &AnalyzeArgs) -> Result<Analysis, Failure> {
         options.refine_speed = true;
     }
     let path = &args.file;
-    let size = std::fs::metadata(path).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))?.len();
+    let size = std::fs::metadata(path).map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?.len();
     if size > MAX_FILE_BYTES {
         return Err(Failure::Input(format!("{}: {size} bytes exceeds the limit of {MAX_FILE_BYTES}", path.display())));
     }
-    let bytes = std::fs::read(path).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))?;
+    let bytes = std::fs::read(path).map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?;
     let format = match &args.format {
         Some(name) => Format::from_name(name).map_err(signal_failure)?,
         None => Format::detect(path.file_name().and_then(|n| n.to_str()), &bytes).map_err(signal_failure)?,
