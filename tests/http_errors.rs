@@ -643,25 +643,7 @@ async fn numbers_in_messages_are_compact() {
 async fn design_md_example_is_accepted() {
     let server = start(test_config(), sine_work(256, None)).await;
     // DESIGN.md's "The simulation request" example, copied verbatim.
-    let body = r#"{
-  "preset": "zheng2024-outer-2100",
-  "bearing": {"designation": "UER204"},
-  "operating": {"shaft_speed_rpm": 2100, "radial_load_n": 12000, "load_angle_deg": 270},
-  "fault": {
-    "location": "outer",
-    "angle_deg": 270,
-    "depth_mm": 0.1,
-    "profile": "ramp",
-    "size": {"law": "constant", "size_mm": 0.3},
-    "impact": {"model": "none", "restitution": 0.6}
-  },
-  "dynamics": {"rotor_mass_kg": 1.5, "support_damping_n_s_per_m": 1850,
-               "contact_damping_s": 2.5e-6, "unbalance_kg_m": 0.0},
-  "solver": {"time_step_s": 1e-6, "beta": 0.25, "gamma": 0.5},
-  "output": {"duration_s": 1.0, "settle_s": 0.05, "sample_rate_hz": 25600,
-             "channels": ["accel_x", "accel_y"], "noise_rms": 0.0, "slip": 0.0},
-  "seed": 0
-}"#;
+    let body = include_str!("fixtures/design_md_request.json");
     let (code, job) = post_raw(&server, "/v1/simulations", body.as_bytes().to_vec()).await;
     assert_eq!(code, 202, "{job}");
     let output = &job["request"]["output"];
