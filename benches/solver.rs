@@ -151,16 +151,10 @@ fn bench_run(name: &str, body: &str) {
 fn default_system() -> (Simulation, BearingSystem, NewmarkStepper) {
     let sim = simulation("{}");
     let prepared = prepare(&sim.config).expect("the default case prepares");
-    let mut system = prepared.model.system(&prepared.state);
-    let stepper = NewmarkStepper::new(
-        &mut system,
-        scheme(&sim.config),
-        NewtonOptions::default(),
-        0.0,
-        &prepared.state.displacement,
-        &prepared.state.initial_velocity(),
-    )
-    .expect("the stepper starts");
+    let (system, stepper) = prepared
+        .model
+        .start_at_rest(&prepared.state, scheme(&sim.config), NewtonOptions::default())
+        .expect("the stepper starts");
     (sim, system, stepper)
 }
 

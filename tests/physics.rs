@@ -12,7 +12,7 @@ use spall::signal::{
     time_indicators,
 };
 use spall::sim::{Flow, Limits, Simulation, SimulationRequest, normalize, parse_json, run};
-use spall::solver::{NewmarkStepper, NewtonOptions, Scheme, SolverError};
+use spall::solver::{NewtonOptions, Scheme, SolverError};
 use std::collections::HashMap;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -387,16 +387,7 @@ fn the_papers_time_step_is_refused_and_fails_typed_when_forced() {
     params.defect = Some(DefectParams::outer(0.3e-3));
     let model = BearingModel::new(params).unwrap();
     let state: StaticState = model.static_equilibrium().unwrap();
-    let mut system = model.system(&state);
-    let mut stepper = NewmarkStepper::new(
-        &mut system,
-        Scheme::default(),
-        NewtonOptions::default(),
-        0.0,
-        &state.displacement,
-        &state.initial_velocity(),
-    )
-    .unwrap();
+    let (mut system, mut stepper) = model.start_at_rest(&state, Scheme::default(), NewtonOptions::default()).unwrap();
     let mut failure = None;
     for _ in 0..2000 {
         match stepper.step(&mut system, 1e-4) {

@@ -24,16 +24,7 @@ fn run(params: ModelParams, dt: f64, duration_s: f64, record_from_s: f64) -> Run
     let model = BearingModel::new(params).unwrap();
     let state = model.static_equilibrium().unwrap();
     state.check_time_step(dt).unwrap();
-    let mut system = model.system(&state);
-    let mut stepper = NewmarkStepper::new(
-        &mut system,
-        Scheme::default(),
-        NewtonOptions::default(),
-        0.0,
-        &state.displacement,
-        &state.initial_velocity(),
-    )
-    .unwrap();
+    let (mut system, mut stepper) = model.start_at_rest(&state, Scheme::default(), NewtonOptions::default()).unwrap();
     let steps = (duration_s / dt).round() as u64;
     let (mut accel_x, mut accel_y, mut iterations, mut most_iterations, mut impacts) =
         (Vec::new(), Vec::new(), 0, 0, 0);

@@ -8,7 +8,7 @@
 use super::bearing_model::BearingModel;
 use super::error::ModelError;
 use super::system::{BearingSystem, FIRST_BALL, RING_X, RING_Y};
-use crate::solver::{NewtonWeights, SystemError};
+use crate::solver::{NewmarkStepper, NewtonOptions, NewtonWeights, Scheme, SolverError, SystemError};
 use std::f64::consts::PI;
 
 /// Largest Newton step (m) in any degree of freedom.
@@ -284,5 +284,18 @@ impl BearingModel {
             system.seed_edge_states(&state.displacement);
         }
         system
+    }
+
+    /// The system at `state` and a stepper starting there at rest at t = 0: where every run starts.
+    pub fn start_at_rest(
+        &self,
+        state: &StaticState,
+        scheme: Scheme,
+        options: NewtonOptions,
+    ) -> Result<(BearingSystem, NewmarkStepper), SolverError> {
+        let mut system = self.system(state);
+        let stepper =
+            NewmarkStepper::new(&mut system, scheme, options, 0.0, &state.displacement, &state.initial_velocity())?;
+        Ok((system, stepper))
     }
 }

@@ -12,7 +12,7 @@ use super::prepare::{Prepared, prepare, scheme};
 use super::request::Channel;
 use crate::model::random::{Rng, streams};
 use crate::model::{RING_X, RING_Y};
-use crate::solver::{Decimator, NewmarkStepper, NewtonOptions};
+use crate::solver::{Decimator, NewtonOptions};
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -119,15 +119,7 @@ pub fn run(
 ) -> Result<RunSummary, SimError> {
     let config = &simulation.config;
     let Prepared { model, state, .. } = prepare(config)?;
-    let mut system = model.system(&state);
-    let mut stepper = NewmarkStepper::new(
-        &mut system,
-        scheme(config),
-        NewtonOptions::default(),
-        0.0,
-        &state.displacement,
-        &state.initial_velocity(),
-    )?;
+    let (mut system, mut stepper) = model.start_at_rest(&state, scheme(config), NewtonOptions::default())?;
     let timing = config.timing;
     let n = timing.steps_per_sample as usize;
     let dt = timing.dt_s;
