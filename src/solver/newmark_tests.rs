@@ -384,18 +384,7 @@ impl SecondOrderSystem for Duffing {
 
 #[test]
 fn hardening_duffing_converges_in_few_iterations_and_matches_a_fine_reference() {
-    // k3 x^2 = 4 k at the amplitude: strongly nonlinear.
-    let k = (2.0 * PI * 10.0f64).powi(2);
-    let mut system = Duffing {
-        m: 1.0,
-        c: 2.0,
-        k,
-        k3: 4.0 * k / 1e-4,
-        force_amplitude: 40.0,
-        forcing_rad_s: 2.0 * PI * 12.0,
-        jacobian: 0.0,
-        evaluations: 0,
-    };
+    let mut system = duffing();
     let (u0, v0, end_s) = (1e-2, 0.0, 0.5f64);
     // Reference: classical RK4 with a step 50 times finer (its error ~ (h omega)^4, negligible).
     let reference = {
@@ -627,7 +616,7 @@ fn a_system_error_passes_through_with_its_numbers() {
     assert!((stepper.time_s() - 2e-4).abs() < 1e-15);
 }
 
-/// The Duffing oscillator of the test above, counting its tangents.
+/// A hardening Duffing oscillator, counting its tangents: k3 x^2 = 4 k at x = 1 cm, strongly nonlinear.
 fn duffing() -> Duffing {
     let k = (2.0 * PI * 10.0f64).powi(2);
     Duffing {
