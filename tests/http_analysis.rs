@@ -4,10 +4,10 @@
 //! file is diagnosed `outer_race`.
 
 mod common;
+mod data;
 
 use common::*;
 use serde_json::{Value, json};
-use std::path::PathBuf;
 
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
@@ -102,20 +102,9 @@ async fn the_spectrum_of_an_outer_race_job_marks_bpfo_and_posting_its_samples_gi
     server.shutdown().await;
 }
 
-fn data_dir() -> PathBuf {
-    match std::env::var_os("SPALL_DATA_DIR") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-    }
-}
-
 #[tokio::test]
 async fn a_cwru_outer_race_recording_uploaded_as_mat_is_diagnosed_outer_race() {
-    let path = data_dir().join("cwru/130_outer_race_007_at6.mat");
-    if !path.exists() {
-        eprintln!("SKIPPED: {} not found (set SPALL_DATA_DIR to the folder holding cwru/)", path.display());
-        return;
-    }
+    let Some(path) = data::cwru_file("130_outer_race_007_at6.mat") else { return };
     let bytes = std::fs::read(&path).unwrap();
     let server = start(test_config(), sine_work(256, None)).await;
     let upload = |query: &str| {
