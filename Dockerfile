@@ -6,6 +6,8 @@ COPY src ./src
 COPY config ./config
 COPY api ./api
 COPY benches ./benches
+# The SQL migrations are embedded in the binary at build time.
+COPY migrations ./migrations
 RUN cargo build --release --locked --bin spall && strip target/release/spall
 
 FROM debian:bookworm-slim
@@ -13,11 +15,16 @@ FROM debian:bookworm-slim
 RUN apt-get update \
  && apt-get install -y --no-install-recommends curl ca-certificates \
  && rm -rf /var/lib/apt/lists/* \
- && useradd --system --uid 10001 --no-create-home --shell /usr/sbin/nologin spall
+ && useradd --system --uid 10001 --no-create-home --shell /usr/sbin/nologin spall \
+ && mkdir -p /var/lib/spall && chown spall /var/lib/spall
 COPY --from=build /src/target/release/spall /usr/local/bin/spall
 USER spall
+# The default store is an SQLite file on this volume: mount it to keep jobs across containers, or set
+# SPALL_STORE__BACKEND=postgres and SPALL_STORE__URL to run several replicas on one database.
+VOLUME /var/lib/spall
 ENV SPALL_SERVER__BIND=0.0.0.0:8080 \
-    SPALL_LOG__FORMAT=json
+    SPALL_LOG__FORMAT=json \
+    SPALL_STORE__PATH=/var/lib/spall/spall.db
 EXPOSE 8080
 HEALTHCHECK --interval=15s --timeout=3s --start-period=5s --retries=3 \
   CMD curl -fsS http://127.0.0.1:8080/healthz || exit 1

@@ -1,19 +1,29 @@
-//! Service benchmark (prints figures; asserts nothing):
+//! Service benchmark (prints figures; asserts nothing), for each store backend (memory, SQLite, and
+//! PostgreSQL when `SPALL_TEST_DATABASE_URL` is set):
 //! 1. overhead: POST + the full NDJSON stream of a 1 s default job, against `sim::run` of the same
 //!    request in-process (normalisation included, chunks dropped as they come);
 //! 2. time from POST to the first chunk line;
-//! 3. throughput of 8 concurrent jobs on 2 workers against one job.
+//! 3. throughput of 8 concurrent jobs on 2 workers against one job;
+//! 4. queue overhead per short job: submit -> claimed -> finished with no simulation work;
+//! 5. (PostgreSQL) a chunk committed through one store object to a follower of another (two replicas'
+//!    stores on one database): the NOTIFY path.
 //!
-//! `cargo bench --bench service` (release profile). Targets from issue 4: overhead <= 1.10x, 8-job throughput >= 1.8x.
+//! `cargo bench --bench service` (release profile). Targets: overhead <= 1.10x with memory and SQLite,
+//! <= 1.15x with PostgreSQL; 8-job throughput >= 1.8x; queue overhead <= 5 ms; chunk A -> B <= 100 ms.
 //!
 //! The machine is shared, so wall times move with the load of others: the in-process and HTTP runs
 //! are interleaved, the process's CPU time (server, client and solver together, from /proc) is
 //! reported beside the wall time, and the load average is printed before and after.
 
 use futures_util::StreamExt;
-use spall::config::Config;
-use spall::http::{AppState, serve};
+use spall::config::{Config, StoreBackend};
+use spall::http::serve;
+use spall::jobs::{NewJob, RunOutcome, SimulationJob, WorkFactory};
 use spall::sim::{Flow, SimulationRequest, normalize, run};
+use spall::store::{
+    DEFAULT_TENANT, Instance, JobPayload, JobRecord, NewJobRow, PostgresStore, SeriesPlan, Store, StoredChunk,
+};
+use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
@@ -95,18 +105,135 @@ async fn over_http(client: &reqwest::Client, base: &str, body: &serde_json::Valu
 
 async fn start(config: Config) -> (String, tokio::sync::oneshot::Sender<()>) {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let base = format!("http://{}", listener.local_addr().unwrap());
+    let addr = listener.local_addr().unwrap();
+    let state = spall::cli::serve::start(config, spall::jobs::simulation::real_work(), addr.port()).await.unwrap();
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    tokio::spawn(serve(listener, AppState::with_simulator(config), async move {
+    tokio::spawn(serve(listener, state, async move {
         let _ = rx.await;
     }));
-    (base, tx)
+    (format!("http://{addr}"), tx)
+}
+
+/// A new schema in the database at `base`, and the URL of it.
+async fn fresh_schema(base: &str) -> String {
+    let schema = format!("spall_bench_{}", uuid::Uuid::now_v7().simple());
+    let pool = sqlx::PgPool::connect(base).await.expect("the bench database accepts connections");
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE SCHEMA {schema}"))).execute(&pool).await.unwrap();
+    let separator = if base.contains('?') { '&' } else { '?' };
+    format!("{base}{separator}options=-c%20search_path%3D{schema}")
+}
+
+/// The backends to measure: memory, SQLite in a temporary folder, PostgreSQL if configured.
+fn backends(runtime: &tokio::runtime::Runtime, dir: &std::path::Path) -> Vec<(&'static str, Config)> {
+    let mut out = Vec::new();
+    for (name, backend) in [("memory", StoreBackend::Memory), ("sqlite", StoreBackend::Sqlite)] {
+        let mut config = Config::embedded_default();
+        config.jobs.workers = 2;
+        config.store.backend = backend;
+        config.store.path = dir.join(format!("{name}.db"));
+        out.push((name, config));
+    }
+    match std::env::var("SPALL_TEST_DATABASE_URL") {
+        Ok(base) if !base.is_empty() => {
+            let mut config = Config::embedded_default();
+            config.jobs.workers = 2;
+            config.store.backend = StoreBackend::Postgres;
+            config.store.url = runtime.block_on(fresh_schema(&base));
+            out.push(("postgres", config));
+        }
+        _ => println!("(no SPALL_TEST_DATABASE_URL: PostgreSQL is not measured)"),
+    }
+    out
+}
+
+/// Submit -> claimed -> finished of `n` jobs whose work does nothing, one after another: (median, best) ms.
+async fn queue_overhead(config: Config, n: usize) -> (f64, f64) {
+    let nothing: WorkFactory = Arc::new(|_sim: &spall::sim::Simulation, _| -> spall::jobs::Work {
+        Box::new(|_ctx: &spall::jobs::RunContext| Ok(RunOutcome::default()))
+    });
+    let state = spall::cli::serve::start(config, nothing, 0).await.unwrap();
+    let sim = normalize(&SimulationRequest::default(), &Config::embedded_default().limits.simulation_limits()).unwrap();
+    let plan = SeriesPlan { channels: vec![], units: vec![], sample_rate_hz: 25600.0, total_samples: 0 };
+    let mut times = Vec::new();
+    for _ in 0..n {
+        let job = NewJob {
+            data: SimulationJob { request: sim.request.clone(), chunk_samples: 1024 },
+            request: serde_json::Value::Null,
+            fault_frequencies: serde_json::Value::Null,
+            plan: plan.clone(),
+            run: serde_json::Value::Null,
+            idempotency: None,
+            tenant: DEFAULT_TENANT.into(),
+            campaign: None,
+        };
+        let t = Instant::now();
+        let spall::jobs::Submitted::Created(record) = state.queue().submit(job).await.unwrap() else { panic!() };
+        let mut watch = state.store().hub().watch(record.id);
+        while !state.store().get(record.id).await.unwrap().status.is_terminal() {
+            watch.changed().await;
+        }
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    state.runner().drain(Duration::from_secs(5)).await;
+    (median(times.clone()), best(&times))
+}
+
+/// A chunk written through store A, seen by a follower of store B (both on one PostgreSQL): median and
+/// worst of `n`, in ms.
+async fn notify_latency(url: &str, n: usize) -> (f64, f64) {
+    let a: Arc<dyn Store> = Arc::new(PostgresStore::open(url, 2).await.unwrap());
+    let b: Arc<dyn Store> = Arc::new(PostgresStore::open(url, 2).await.unwrap());
+    let me = Instance { id: uuid::Uuid::now_v7(), name: "bench-a".into(), slots: 1 };
+    a.register(&me).await.unwrap();
+    let plan = SeriesPlan {
+        channels: vec!["accel_y".into()],
+        units: vec!["m/s^2".into()],
+        sample_rate_hz: 25600.0,
+        total_samples: 0,
+    };
+    let record = JobRecord::queued("bench", plan);
+    let id = record.id;
+    let row = NewJobRow { record, payload: JobPayload::encode(&()).unwrap(), max_attempts: 1 };
+    a.insert(row, 1_000_000).await.unwrap();
+    let lease = a.claim(me.id, &["bench"]).await.unwrap().unwrap().lease;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let mut times = Vec::new();
+    for index in 0..n as u64 {
+        let mut watch = b.hub().watch(id);
+        watch.mark_seen();
+        let chunk = StoredChunk { index, start_sample: index * 1024, samples: vec![vec![0.5; 1024]] };
+        let t = Instant::now();
+        a.write(&lease, &[chunk], None).await.unwrap();
+        while !matches!(b.read_chunk(id, index).await.unwrap(), spall::store::ChunkRead::Chunk(_)) {
+            watch.changed().await;
+        }
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let worst = times.iter().copied().fold(0.0, f64::max);
+    (median(times), worst)
 }
 
 fn main() {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
-    let mut config = Config::embedded_default();
-    config.jobs.workers = 2;
+    let dir = tempfile::tempdir().unwrap();
+    for (name, config) in backends(&runtime, dir.path()) {
+        println!();
+        println!("=== store backend: {name}");
+        bench_backend(&runtime, config.clone());
+        let (queue_median, queue_best) = runtime.block_on(queue_overhead(config.clone(), 200));
+        println!(
+            "  queue overhead per short job        {queue_median:8.2} ms median (best {queue_best:.2} ms; target <= 5)"
+        );
+        if name == "postgres" {
+            let (median, worst) = runtime.block_on(notify_latency(&config.store.url, 100));
+            println!(
+                "  chunk on A -> follower on B         {median:8.2} ms median (worst {worst:.2} ms; target <= 100)"
+            );
+        }
+    }
+}
+
+fn bench_backend(runtime: &tokio::runtime::Runtime, config: Config) {
     let request = SimulationRequest::default();
     let body = serde_json::json!({});
     let load_before = load_average();
@@ -147,7 +274,7 @@ fn main() {
     });
     let (eight, eight_cpu) = (t.elapsed().as_secs_f64(), cpu_s() - cpu);
     let _ = stop.send(());
-    runtime.block_on(async { tokio::time::sleep(Duration::from_millis(100)).await });
+    runtime.block_on(async { tokio::time::sleep(Duration::from_millis(300)).await });
 
     println!(
         "service benchmark (1 s default job: UER204, 2100 rpm, 25.6 kHz, 2 channels; {REPEATS} interleaved repeats, medians)"

@@ -70,14 +70,16 @@ pub struct LogConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JobsConfig {
-    /// Jobs waiting for a worker at most.
+    /// Jobs waiting for a worker at most (in the shared queue, across replicas).
     pub queue_capacity: usize,
-    /// Concurrent simulations; 0 = number of cores.
+    /// Concurrent simulations on this instance; 0 = number of cores.
     pub workers: usize,
     /// Retry-After seconds when the queue is full.
     pub retry_after_s: u64,
     /// Samples per channel in each chunk a job emits (and streams carry).
     pub chunk_samples: usize,
+    /// Attempts a job may lose (its instance died) before it fails.
+    pub max_attempts: u32,
 }
 
 impl JobsConfig {
@@ -87,14 +89,44 @@ impl JobsConfig {
     }
 }
 
-/// Retention settings.
+/// Which store backend holds the jobs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StoreBackend {
+    /// One SQLite file (the default; one process).
+    Sqlite,
+    /// A PostgreSQL database (any number of replicas).
+    Postgres,
+    /// In memory: everything is lost with the process.
+    Memory,
+}
+
+/// The store: backend, connection, instance liveness and retention.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StoreConfig {
+    /// `sqlite`, `postgres` or `memory`.
+    pub backend: StoreBackend,
+    /// The SQLite file (created with its folder on first run).
+    pub path: std::path::PathBuf,
+    /// The PostgreSQL URL.
+    pub url: String,
+    /// Database connections per instance (readers on SQLite).
+    pub pool_size: u32,
+    /// Heartbeat interval of an instance (s).
+    pub heartbeat_s: f64,
+    /// An instance silent for this long is dead and its jobs are rescued (s).
+    pub lease_s: f64,
+    /// The name that finds this instance's previous lives; empty: host:port.
+    pub instance_name: String,
     /// Finished jobs kept at most.
     pub max_jobs: usize,
     /// Signal bytes kept at most.
     pub max_bytes: u64,
+    /// Finished jobs older than this are deleted (hours); 0: no age limit.
+    pub max_age_h: f64,
+    /// How often the retention policy is applied (s).
+    pub retention_interval_s: f64,
     /// Cached spectra kept at most.
     pub spectrum_cache_entries: usize,
     /// Bytes of cached spectrum documents kept at most.
@@ -210,8 +242,39 @@ impl Config {
         if !(1..=crate::jobs::simulation::MAX_CHUNK_SAMPLES).contains(&self.jobs.chunk_samples) {
             return bad("jobs.chunk_samples", "must be in 1..=1048576");
         }
-        if self.store.max_jobs == 0 || self.store.max_bytes == 0 {
+        if self.jobs.max_attempts == 0 {
+            return bad("jobs.max_attempts", "must be at least 1");
+        }
+        let st = &self.store;
+        if st.max_jobs == 0 || st.max_bytes == 0 {
             return bad("store.max_jobs / store.max_bytes", "must be at least 1");
+        }
+        if st.backend == StoreBackend::Postgres && st.url.trim().is_empty() {
+            return bad(
+                "store.url",
+                "is needed with store.backend = \"postgres\", e.g. postgres://spall@db.example.com/spall",
+            );
+        }
+        if st.backend == StoreBackend::Sqlite && st.path.as_os_str().is_empty() {
+            return bad("store.path", "is needed with store.backend = \"sqlite\"");
+        }
+        if st.pool_size == 0 {
+            return bad("store.pool_size", "must be at least 1");
+        }
+        if !(st.heartbeat_s.is_finite() && st.heartbeat_s > 0.0) {
+            return bad("store.heartbeat_s", "must be a positive number");
+        }
+        if !(st.lease_s.is_finite() && st.lease_s >= 2.0 * st.heartbeat_s) {
+            return bad(
+                "store.lease_s",
+                "must be at least twice store.heartbeat_s (one missed beat must not kill an instance)",
+            );
+        }
+        if !(st.max_age_h.is_finite() && st.max_age_h >= 0.0) {
+            return bad("store.max_age_h", "must be a non-negative number (0: no age limit)");
+        }
+        if !(st.retention_interval_s.is_finite() && st.retention_interval_s > 0.0) {
+            return bad("store.retention_interval_s", "must be a positive number");
         }
         let l = &self.limits;
         if !(l.max_duration_s.is_finite() && l.max_duration_s > 0.0) {

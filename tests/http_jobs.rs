@@ -209,7 +209,7 @@ async fn a_last_event_id_the_stream_never_sent_is_refused_and_done_counts_the_re
 
 #[tokio::test]
 async fn a_failing_or_panicking_job_is_a_failed_job_with_a_problem_and_the_server_keeps_serving() {
-    let factory: spall::http::WorkFactory = Arc::new(|_sim: &spall::sim::Simulation| -> spall::jobs::Work {
+    let factory: spall::jobs::WorkFactory = Arc::new(|_sim: &spall::sim::Simulation, _| -> spall::jobs::Work {
         Box::new(|ctx: &spall::jobs::RunContext| {
             ctx.emit(vec![vec![0.5; 100], vec![0.25; 100]])?;
             Err(spall::jobs::RunError::Failed(spall::store::JobFailure::Solver {
@@ -241,7 +241,7 @@ async fn a_failing_or_panicking_job_is_a_failed_job_with_a_problem_and_the_serve
 }
 
 #[tokio::test]
-async fn shutdown_cancels_what_the_grace_period_leaves_and_ends_open_streams() {
+async fn shutdown_gives_back_what_the_grace_period_leaves_and_ends_open_streams_saying_so() {
     let mut config = test_config();
     config.server.shutdown_grace_s = 0.2;
     let gate = Arc::new(AtomicBool::new(false));
@@ -254,12 +254,19 @@ async fn shutdown_cancels_what_the_grace_period_leaves_and_ends_open_streams() {
     let state = server.state.clone();
     let report = tokio::spawn(server.shutdown());
     let report = report.await.unwrap();
-    assert_eq!(report.cancelled, 1);
+    assert_eq!(report.released, 1);
     assert!(report.clean);
     assert!(state.queue().is_draining());
+    // The job is not lost: it waits in the queue for another instance (or this one's next life).
+    let job = state.store().get(id.parse().unwrap()).await.unwrap();
+    assert_eq!((job.status, job.attempt), (spall::store::JobStatus::Queued, 1));
+    assert_eq!(job.previous_attempts[0].ended, spall::store::AttemptEnd::ReleasedAtShutdown);
+    // The open stream ends, telling the client to ask again elsewhere, instead of holding the shutdown.
     let lines = LineReader::new(follower).rest().await;
     let end: Value = serde_json::from_str(lines.last().unwrap()).unwrap();
-    assert_eq!(end["status"], "cancelled", "the open stream ended with the job");
+    assert_eq!((end["type"].as_str(), end["status"].as_u64()), (Some("error"), Some(503)), "{end}");
+    assert_eq!(end["problem_type"], "https://spall.dev/problems/unavailable");
+    assert!(end["detail"].as_str().unwrap().contains("went back to the queue"), "{end}");
 }
 
 #[tokio::test]
@@ -311,7 +318,7 @@ async fn on_shutdown_the_service_drains_unready_refusing_new_jobs_while_running_
         .expect("the serve future ends after the drain")
         .unwrap()
         .unwrap();
-    assert_eq!(report, spall::jobs::DrainReport { cancelled: 0, clean: true });
+    assert_eq!(report, spall::jobs::DrainReport { released: 0, clean: true });
 }
 
 #[tokio::test]

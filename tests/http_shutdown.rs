@@ -7,8 +7,12 @@ use std::time::{Duration, Instant};
 
 #[test]
 fn serve_binds_a_free_port_logs_it_and_exits_cleanly_on_sigterm() {
+    // The default store: an SQLite file, created on first run (here in a fresh folder, not the repo's).
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("data").join("spall.db");
     let mut child = Command::new(env!("CARGO_BIN_EXE_spall"))
         .args(["serve", "--bind", "127.0.0.1:0"])
+        .env("SPALL_STORE__PATH", &db)
         .env("SPALL_LOG__FORMAT", "json")
         .env("SPALL_SERVER__SHUTDOWN_GRACE_S", "2")
         .env_remove("RUST_LOG")
@@ -57,4 +61,5 @@ fn serve_binds_a_free_port_logs_it_and_exits_cleanly_on_sigterm() {
     assert!(exit.success(), "exit status {exit:?}");
     let rest: Vec<String> = rx.try_iter().collect();
     assert!(rest.iter().any(|l| l.contains("shutdown complete")), "{rest:?}");
+    assert!(db.is_file(), "the SQLite store was created with its folder");
 }

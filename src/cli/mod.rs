@@ -6,7 +6,7 @@ use std::process::ExitCode;
 mod analyze;
 mod frequencies;
 mod openapi;
-mod serve;
+pub mod serve;
 mod simulate;
 
 /// spall: rolling-bearing vibration with early, evolving faults.

@@ -1,10 +1,17 @@
-//! `spall serve`: load the configuration, set up logging, bind, serve until SIGTERM or Ctrl-C.
+//! `spall serve` and the composition root: load the configuration, open the store it names, register
+//! this instance's runner with the job kinds it runs, build the HTTP state, serve until SIGTERM or
+//! Ctrl-C.
 
-use crate::config::{Config, LogFormat};
+use crate::config::{Config, LogFormat, StoreBackend};
 use crate::http::{AppState, serve};
+use crate::jobs::{Admission, JobMetrics, JobQueue, Registry, Runner, RunnerConfig, SimulationJob, WorkFactory};
+use crate::store::{MemoryStore, OpenError, PostgresStore, Retention, SqliteStore, Store, StoreError};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
 /// Arguments of `spall serve`.
 #[derive(Debug, Default, clap::Args)]
@@ -15,6 +22,88 @@ pub struct ServeArgs {
     /// Address to listen on (overrides server.bind); `127.0.0.1:0` picks a free port and logs it.
     #[arg(long, value_name = "ADDR")]
     pub bind: Option<SocketAddr>,
+}
+
+/// Why the service could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// The store could not be opened.
+    #[error(transparent)]
+    Open(#[from] OpenError),
+    /// The store refused this instance's registration.
+    #[error("cannot register this instance in the store: {0}")]
+    Register(#[from] StoreError),
+}
+
+/// Opens the store `config` names (creating the SQLite file and applying migrations on first use).
+pub async fn open_store(config: &Config) -> Result<Arc<dyn Store>, OpenError> {
+    let s = &config.store;
+    Ok(match s.backend {
+        StoreBackend::Memory => Arc::new(MemoryStore::new()),
+        StoreBackend::Sqlite => Arc::new(SqliteStore::open(&s.path, s.pool_size).await?),
+        StoreBackend::Postgres => Arc::new(PostgresStore::open(&s.url, s.pool_size).await?),
+    })
+}
+
+/// The name a restarted instance finds its previous life by: `store.instance_name`, or host:port.
+fn instance_name(config: &Config, port: u16) -> String {
+    if !config.store.instance_name.trim().is_empty() {
+        return config.store.instance_name.trim().to_string();
+    }
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "localhost".into());
+    format!("{host}:{port}")
+}
+
+/// The runner's settings from the configuration.
+pub fn runner_config(config: &Config, port: u16) -> RunnerConfig {
+    let s = &config.store;
+    RunnerConfig {
+        workers: config.jobs.effective_workers(),
+        instance_name: instance_name(config, port),
+        heartbeat: Duration::from_secs_f64(s.heartbeat_s),
+        lease: Duration::from_secs_f64(s.lease_s),
+        retention_interval: Duration::from_secs_f64(s.retention_interval_s),
+        retention: Retention {
+            max_jobs: s.max_jobs as u64,
+            max_bytes: s.max_bytes,
+            max_age: (s.max_age_h > 0.0).then(|| Duration::from_secs_f64(s.max_age_h * 3600.0)),
+            batch: 100,
+        },
+    }
+}
+
+/// Composes the service on `store`: the queue, this instance's runner running simulations with `work`
+/// (the real solver in the service, a stand-in in tests), and the HTTP state. Must run inside tokio;
+/// `port` names the instance.
+pub async fn start_on(
+    config: Config,
+    store: Arc<dyn Store>,
+    work: WorkFactory,
+    port: u16,
+) -> Result<AppState, StartError> {
+    let draining = Arc::new(AtomicBool::new(false));
+    let admission = Admission {
+        queue_capacity: config.jobs.queue_capacity,
+        retry_after_s: config.jobs.retry_after_s,
+        max_bytes: config.store.max_bytes,
+        max_attempts: config.jobs.max_attempts,
+    };
+    let queue = JobQueue::new(Arc::clone(&store), admission, Arc::clone(&draining));
+    let registry = Registry::new().register::<SimulationJob>(Arc::new(work));
+    let runner =
+        Runner::start(store, registry, runner_config(&config, port), Arc::new(JobMetrics::default()), draining).await?;
+    Ok(AppState::new(config, queue, runner))
+}
+
+/// [`start_on`] the store `config` names.
+pub async fn start(config: Config, work: WorkFactory, port: u16) -> Result<AppState, StartError> {
+    let store = open_store(&config).await?;
+    start_on(config, store, work, port).await
 }
 
 fn init_logging(config: &Config) {
@@ -84,14 +173,24 @@ pub fn run(args: ServeArgs) -> ExitCode {
                 return ExitCode::FAILURE;
             }
         };
-        let addr = listener.local_addr().map(|a| a.to_string()).unwrap_or_else(|_| config.server.bind.to_string());
+        let local = listener.local_addr().unwrap_or(config.server.bind);
+        let backend = config.store.backend;
+        let state = match start(config.clone(), crate::jobs::simulation::real_work(), local.port()).await {
+            Ok(state) => state,
+            Err(e) => {
+                eprintln!("spall serve: {e}");
+                tracing::error!(error = %e, "cannot start");
+                return ExitCode::from(2);
+            }
+        };
         tracing::info!(
-            addr = %addr,
+            addr = %local,
+            store = ?backend,
             workers = config.jobs.effective_workers(),
             queue_capacity = config.jobs.queue_capacity,
-            "listening on http://{addr}"
+            "listening on http://{local}"
         );
-        match serve(listener, AppState::with_simulator(config), shutdown_signal()).await {
+        match serve(listener, state, shutdown_signal()).await {
             Ok(_) => ExitCode::SUCCESS,
             Err(e) => {
                 tracing::error!(error = %e, "server failed");

@@ -39,15 +39,29 @@ impl AnalysisRunner {
         R: Send + 'static,
         F: FnOnce(&mut SpectrumPlanner) -> R + Send + 'static,
     {
+        self.run_on(async { Ok(()) }, move |(), planner| analysis(planner)).await
+    }
+
+    /// Once a permit is free, awaits `load` (e.g. a channel read from the store, so that at most the
+    /// concurrency's worth of signals is in memory at once), then runs `analysis` of what it loaded on
+    /// the blocking pool with a planner.
+    pub async fn run_on<I, L, R, F>(self: &Arc<Self>, load: L, analysis: F) -> Result<R, ApiError>
+    where
+        I: Send + 'static,
+        L: Future<Output = Result<I, ApiError>>,
+        R: Send + 'static,
+        F: FnOnce(I, &mut SpectrumPlanner) -> R + Send + 'static,
+    {
         let permit = Arc::clone(&self.permits)
             .acquire_owned()
             .await
             .map_err(|_| ApiError::Internal("the analysis semaphore is closed".into()))?;
+        let input = load.await?;
         let runner = Arc::clone(self);
         let joined = tokio::task::spawn_blocking(move || {
             let _permit = permit;
             let mut planner = runner.take();
-            let result = analysis(&mut planner);
+            let result = analysis(input, &mut planner);
             runner.give_back(planner);
             result
         })

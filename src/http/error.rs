@@ -108,6 +108,23 @@ pub enum ApiError {
         /// Retry-After seconds.
         retry_after_s: u64,
     },
+    /// This instance shut down while a stream followed an unfinished job (which went back to the queue).
+    #[error(
+        "this instance shut down before the job finished; the job went back to the queue and runs on another \
+         instance: request it again (from another instance) in {retry_after_s} s"
+    )]
+    StreamInterrupted {
+        /// Retry-After seconds.
+        retry_after_s: u64,
+    },
+    /// The job store cannot be reached; the reason is logged, not shown.
+    #[error("the job store is unavailable; retry in {retry_after_s} s")]
+    StoreUnavailable {
+        /// What the database said (logged).
+        reason: String,
+        /// Retry-After seconds.
+        retry_after_s: u64,
+    },
     /// A bug; the detail is logged, never shown.
     #[error("internal error: {0}")]
     Internal(String),
@@ -131,7 +148,9 @@ impl ApiError {
             Self::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
             Self::JobConflict { .. } => StatusCode::CONFLICT,
             Self::QueueFull { .. } => StatusCode::TOO_MANY_REQUESTS,
-            Self::Draining { .. } => StatusCode::SERVICE_UNAVAILABLE,
+            Self::Draining { .. } | Self::StoreUnavailable { .. } | Self::StreamInterrupted { .. } => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -214,6 +233,14 @@ impl ApiError {
                 retry_after_s: Some(*retry_after_s),
                 ..Problem::new("unavailable", "Shutting down", status, detail)
             },
+            Self::StreamInterrupted { retry_after_s } => Problem {
+                retry_after_s: Some(*retry_after_s),
+                ..Problem::new("unavailable", "The instance shut down", status, detail)
+            },
+            Self::StoreUnavailable { retry_after_s, .. } => Problem {
+                retry_after_s: Some(*retry_after_s),
+                ..Problem::new("store-unavailable", "The job store is unavailable", status, detail)
+            },
             Self::Internal(_) => {
                 Problem::new("internal", "Internal error", status, "an internal error occurred; it has been logged")
             }
@@ -232,12 +259,17 @@ impl ApiError {
     }
 }
 
+/// Retry-After when the store cannot be reached: about a connection timeout.
+const STORE_RETRY_AFTER_S: u64 = 5;
+
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {
             StoreError::NotFound(id) => Self::JobNotFound(id),
             StoreError::Gone(id) => Self::JobGone(id),
             StoreError::Duplicate(id) => Self::Internal(format!("duplicate job id {id}")),
+            StoreError::Unavailable(reason) => Self::StoreUnavailable { reason, retry_after_s: STORE_RETRY_AFTER_S },
+            e @ (StoreError::Fenced { .. } | StoreError::Corrupt(_)) => Self::Internal(e.to_string()),
         }
     }
 }
@@ -275,8 +307,10 @@ pub fn problem_value_response(status: StatusCode, problem: &serde_json::Value, r
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        if let Self::Internal(detail) = &self {
-            tracing::error!(detail = %detail, "internal error");
+        match &self {
+            Self::Internal(detail) => tracing::error!(detail = %detail, "internal error"),
+            Self::StoreUnavailable { reason, .. } => tracing::error!(reason = %reason, "the job store is unavailable"),
+            _ => {}
         }
         problem_response(&self.problem())
     }

@@ -4,6 +4,8 @@
 //! sent and `done`/`error` the chunk count + 1. Reconnecting with `Last-Event-ID: n` resumes after
 //! chunk n - 1, so no chunk event is lost or repeated. An id the stream cannot have sent yet (beyond the
 //! chunks stored now, or beyond `done`) is refused up front, so `done` never reports chunks that do not exist.
+//! `progress` also carries the job's `attempt`: a job rescued mid-stream starts again from its first chunk
+//! (the same chunks), and the stream goes on with the chunk after the last one it sent once it exists.
 
 use super::problem::Problem;
 use crate::store::{ChunkRead, JobId, JobStatus, SeriesEnd, Store, StoreError};
@@ -15,52 +17,32 @@ use tokio::sync::mpsc;
 
 type Sender = mpsc::Sender<Result<Event, Infallible>>;
 
-/// Chunks the store holds for job `id` now, found by galloping and bisection so no chunk is copied.
-pub fn chunk_count(store: &dyn Store, id: JobId) -> Result<u64, StoreError> {
-    let exists = |index: u64| -> Result<bool, StoreError> { Ok(matches!(store.read(id, index)?, ChunkRead::Chunk(_))) };
-    if !exists(0)? {
-        return Ok(0);
-    }
-    // Invariant: chunk `low` exists and chunk `high` does not (no store holds u64::MAX chunks).
-    let (mut low, mut high) = (0u64, 1u64);
-    while exists(high)? {
-        low = high;
-        high = high.saturating_mul(2);
-    }
-    while high - low > 1 {
-        let mid = low + (high - low) / 2;
-        if exists(mid)? {
-            low = mid;
-        } else {
-            high = mid;
-        }
-    }
-    Ok(high)
-}
-
 /// The largest event id the events stream of job `id` can have sent by now: the last chunk's, or `done`'s
 /// (chunk count + 1) once the job ended.
-pub fn last_possible_event_id(store: &dyn Store, id: JobId) -> Result<u64, StoreError> {
-    let chunks = chunk_count(store, id)?;
-    let ended = matches!(store.read(id, chunks)?, ChunkRead::Ended(_)) && store.get(id)?.status.is_terminal();
+pub async fn last_possible_event_id(store: &dyn Store, id: JobId) -> Result<u64, StoreError> {
+    let chunks = store.chunk_count(id).await?;
+    let ended =
+        matches!(store.read_chunk(id, chunks).await?, ChunkRead::Ended(_)) && store.get(id).await?.status.is_terminal();
     Ok(if ended { chunks + 1 } else { chunks })
 }
 
 /// Streams the events of job `id` into `tx`, starting after event id `last_event_id`.
-pub async fn follow_events(store: Arc<dyn Store>, id: JobId, last_event_id: u64, tx: Sender) {
-    let mut changes = match store.watch(id) {
-        Ok(rx) => rx,
-        Err(e) => {
-            let problem = super::error::ApiError::from(e).problem();
-            let _ = tx.send(Ok(error_event(&problem, last_event_id + 1))).await;
-            return;
-        }
-    };
+///
+/// Once this instance has drained (`closing` turns true) the stream of an unfinished job just closes: an
+/// `EventSource` reconnects with `Last-Event-ID`, to another instance behind the same address.
+pub async fn follow_events(
+    store: Arc<dyn Store>,
+    id: JobId,
+    last_event_id: u64,
+    tx: Sender,
+    mut closing: tokio::sync::watch::Receiver<bool>,
+) {
+    let mut changes = store.hub().watch(id);
     let mut next_chunk = last_event_id;
-    let mut last_progress: Option<(JobStatus, u64)> = None;
+    let mut last_progress: Option<(JobStatus, u64, u32)> = None;
     loop {
-        changes.borrow_and_update();
-        let record = match store.get(id) {
+        changes.mark_seen();
+        let record = match store.get(id).await {
             Ok(r) => r,
             Err(e) => {
                 let problem = super::error::ApiError::from(e).problem();
@@ -70,7 +52,7 @@ pub async fn follow_events(store: Arc<dyn Store>, id: JobId, last_event_id: u64,
         };
         // Every chunk available now, then the job's progress, then (if it ended) the last event.
         let end = loop {
-            match store.read(id, next_chunk) {
+            match store.read_chunk(id, next_chunk).await {
                 Ok(ChunkRead::Chunk(chunk)) => {
                     let data =
                         json!({"index": chunk.index, "start_sample": chunk.start_sample, "samples": chunk.len()});
@@ -87,25 +69,25 @@ pub async fn follow_events(store: Arc<dyn Store>, id: JobId, last_event_id: u64,
                 Err(_) => break None,
             }
         };
-        let progress_key = (record.status, (record.progress * 1e4).round() as u64);
+        let progress_key = (record.status, (record.progress * 1e4).round() as u64, record.attempt);
         if last_progress != Some(progress_key) {
             last_progress = Some(progress_key);
-            let data = json!({"status": record.status, "progress": record.progress, "eta_s": record.eta_s});
+            let data = json!({"status": record.status, "progress": record.progress, "eta_s": record.eta_s,
+                "attempt": record.attempt});
             let event = Event::default().event("progress").id(next_chunk.to_string()).data(data.to_string());
             if tx.send(Ok(event)).await.is_err() {
                 return;
             }
         }
         if let Some(end) = end {
-            // The record turns terminal just after the signal closes: wait for it so `done` says how it ended.
+            // The record turns terminal with the signal's end in one commit; a record read just before it
+            // is not terminal yet: read again.
             if !record.status.is_terminal() {
-                if changes.changed().await.is_err() {
-                    return;
-                }
+                tokio::time::sleep(std::time::Duration::from_millis(5)).await;
                 continue;
             }
             // `next_chunk` overshoots the count when the client resumed after `done`; count what is stored.
-            let chunks = match chunk_count(store.as_ref(), id) {
+            let chunks = match store.chunk_count(id).await {
                 Ok(n) => n,
                 Err(e) => {
                     let _ = tx.send(Ok(error_event(&super::error::ApiError::from(e).problem(), next_chunk))).await;
@@ -131,13 +113,12 @@ pub async fn follow_events(store: Arc<dyn Store>, id: JobId, last_event_id: u64,
             let _ = tx.send(Ok(event)).await;
             return;
         }
-        if changes.changed().await.is_err() {
-            let problem = match store.get(id) {
-                Err(e) => super::error::ApiError::from(e).problem(),
-                Ok(_) => continue,
-            };
-            let _ = tx.send(Ok(error_event(&problem, next_chunk + 1))).await;
+        if *closing.borrow_and_update() {
             return;
+        }
+        tokio::select! {
+            () = changes.changed() => {}
+            _ = closing.changed() => return,
         }
     }
 }

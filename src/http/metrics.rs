@@ -1,6 +1,7 @@
-//! Prometheus text exposition: HTTP requests by route and status, jobs by state, queue, solver steps, durations.
+//! Prometheus text exposition: HTTP requests by route and status, jobs by state, queue, rows and bytes
+//! the store holds, solver steps, durations.
 
-use crate::jobs::JobQueue;
+use super::state::AppState;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::sync::Mutex;
@@ -19,7 +20,8 @@ impl HttpMetrics {
     }
 
     /// Renders every metric of the service in the Prometheus text format (version 0.0.4).
-    pub fn render(&self, queue: &JobQueue) -> String {
+    pub async fn render(&self, app: &AppState) -> String {
+        let queue = app.queue();
         let mut out = String::new();
         let _ = writeln!(out, "# HELP spall_http_requests_total HTTP responses by method, route template and status.");
         let _ = writeln!(out, "# TYPE spall_http_requests_total counter");
@@ -31,21 +33,49 @@ impl HttpMetrics {
                 escape(route)
             );
         }
-        let _ = writeln!(out, "# HELP spall_jobs Jobs held by the store, by status.");
-        let _ = writeln!(out, "# TYPE spall_jobs gauge");
-        for (status, n) in queue.store().count_by_status() {
-            let _ = writeln!(out, "spall_jobs{{status=\"{}\"}} {n}", status.as_str());
+        // The store's figures are shared by every replica; a failed read leaves them out of this scrape.
+        match queue.store().stats().await {
+            Ok(stats) => {
+                let _ = writeln!(out, "# HELP spall_jobs Jobs held by the store, by status (all replicas).");
+                let _ = writeln!(out, "# TYPE spall_jobs gauge");
+                for (status, n) in &stats.jobs_by_status {
+                    let _ = writeln!(out, "spall_jobs{{status=\"{}\"}} {n}", status.as_str());
+                }
+                let queued = stats.jobs_by_status.iter().find(|(s, _)| *s == crate::store::JobStatus::Queued);
+                let _ = writeln!(out, "# HELP spall_queue_depth Jobs waiting for a worker (all replicas).");
+                let _ = writeln!(out, "# TYPE spall_queue_depth gauge");
+                let _ = writeln!(out, "spall_queue_depth {}", queued.map_or(0, |(_, n)| *n));
+                let _ = writeln!(out, "# HELP spall_store_bytes Bytes of signal held by the store.");
+                let _ = writeln!(out, "# TYPE spall_store_bytes gauge");
+                let _ = writeln!(out, "spall_store_bytes {}", stats.signal_bytes);
+                let _ = writeln!(out, "# HELP spall_store_rows Rows held by the store, by table.");
+                let _ = writeln!(out, "# TYPE spall_store_rows gauge");
+                let jobs: u64 = stats.jobs_by_status.iter().map(|(_, n)| n).sum();
+                for (table, n) in [
+                    ("jobs", jobs),
+                    ("chunks", stats.chunk_rows),
+                    ("tombstones", stats.tombstones),
+                    ("instances", stats.instances),
+                ] {
+                    let _ = writeln!(out, "spall_store_rows{{table=\"{table}\"}} {n}");
+                }
+                let _ = writeln!(out, "# HELP spall_store_up 1 when the store answered this scrape.");
+                let _ = writeln!(out, "# TYPE spall_store_up gauge");
+                let _ = writeln!(out, "spall_store_up 1");
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "store statistics unavailable for /metrics");
+                let _ = writeln!(out, "# TYPE spall_store_up gauge");
+                let _ = writeln!(out, "spall_store_up 0");
+            }
         }
-        let _ = writeln!(out, "# HELP spall_queue_depth Jobs waiting for a worker.");
-        let _ = writeln!(out, "# TYPE spall_queue_depth gauge");
-        let _ = writeln!(out, "spall_queue_depth {}", queue.queue_depth());
         let _ = writeln!(out, "# HELP spall_queue_capacity Configured queue capacity.");
         let _ = writeln!(out, "# TYPE spall_queue_capacity gauge");
         let _ = writeln!(out, "spall_queue_capacity {}", queue.capacity());
-        let _ = writeln!(out, "# HELP spall_store_bytes Bytes of signal held by the store.");
-        let _ = writeln!(out, "# TYPE spall_store_bytes gauge");
-        let _ = writeln!(out, "spall_store_bytes {}", queue.store().bytes_used());
-        let snap = queue.metrics().snapshot();
+        let _ = writeln!(out, "# HELP spall_running_jobs Jobs running on this instance.");
+        let _ = writeln!(out, "# TYPE spall_running_jobs gauge");
+        let _ = writeln!(out, "spall_running_jobs {}", app.runner().running_jobs());
+        let snap = app.runner().metrics().snapshot();
         let _ = writeln!(
             out,
             "# HELP spall_solver_steps_total Internal solver steps taken by finished jobs (cancelled ones too)."

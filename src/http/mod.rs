@@ -18,7 +18,7 @@ pub mod views;
 pub use error::ApiError;
 pub use problem::Problem;
 pub use serve::{ServeError, serve};
-pub use state::{AppState, WorkFactory};
+pub use state::AppState;
 
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
@@ -203,11 +203,12 @@ mod tests {
     use std::sync::Arc;
     use tower::ServiceExt;
 
-    fn test_app() -> (AppState, Router) {
-        let factory: WorkFactory = Arc::new(|_sim: &crate::sim::Simulation| -> crate::jobs::Work {
+    async fn test_app() -> (AppState, Router) {
+        let factory: crate::jobs::WorkFactory = Arc::new(|_sim: &crate::sim::Simulation, _| -> crate::jobs::Work {
             Box::new(|_ctx: &crate::jobs::RunContext| Ok(crate::jobs::RunOutcome::default()))
         });
-        let state = AppState::new(Config::embedded_default(), factory);
+        let store: Arc<dyn crate::store::Store> = Arc::new(crate::store::MemoryStore::new());
+        let state = crate::cli::serve::start_on(Config::embedded_default(), store, factory, 0).await.unwrap();
         (state.clone(), app(state))
     }
 
@@ -220,7 +221,7 @@ mod tests {
 
     #[tokio::test]
     async fn routing_errors_are_problems_with_instance_and_request_id() {
-        let (_, router) = test_app();
+        let (_, router) = test_app().await;
         let (status, headers, body) = call(&router, Request::get("/nowhere").body(Body::empty()).unwrap()).await;
         assert_eq!(status, StatusCode::NOT_FOUND);
         assert_eq!(headers["content-type"], "application/problem+json");
@@ -233,7 +234,7 @@ mod tests {
 
     #[tokio::test]
     async fn a_client_request_id_is_kept() {
-        let (_, router) = test_app();
+        let (_, router) = test_app().await;
         let request = Request::get("/v1/bearings/none").header("x-request-id", "abc-123").body(Body::empty()).unwrap();
         let (status, headers, body) = call(&router, request).await;
         assert_eq!(status, StatusCode::NOT_FOUND);
@@ -243,7 +244,7 @@ mod tests {
 
     #[tokio::test]
     async fn frequencies_match_model_md_for_the_uer204() {
-        let (_, router) = test_app();
+        let (_, router) = test_app().await;
         let request =
             Request::get("/v1/bearings/uer-204/frequencies?shaft_speed_rpm=2100").body(Body::empty()).unwrap();
         let (status, _, body) = call(&router, request).await;
@@ -258,7 +259,7 @@ mod tests {
 
     #[tokio::test]
     async fn catalog_and_presets_are_listed_and_a_roller_bearing_says_so() {
-        let (_, router) = test_app();
+        let (_, router) = test_app().await;
         let (_, _, bearings) = call(&router, Request::get("/v1/bearings").body(Body::empty()).unwrap()).await;
         let items = bearings["items"].as_array().unwrap();
         assert_eq!(items.len(), crate::bearing::catalog::entries().len());
@@ -272,7 +273,7 @@ mod tests {
 
     #[tokio::test]
     async fn metrics_label_requests_by_route_template() {
-        let (_, router) = test_app();
+        let (_, router) = test_app().await;
         call(&router, Request::get("/v1/bearings/UER204").body(Body::empty()).unwrap()).await;
         let response = router.clone().oneshot(Request::get("/metrics").body(Body::empty()).unwrap()).await.unwrap();
         assert!(response.headers()["content-type"].to_str().unwrap().starts_with("text/plain; version=0.0.4"));

@@ -58,6 +58,9 @@ pub struct Problem {
     /// The degree of freedom at fault (0 = ring x, 1 = ring y, 2.. = balls).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dof: Option<usize>,
+    /// Attempts made at a job that was given up (each lost with its instance).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attempts: Option<u32>,
     /// The output sample at fault (index from the start of the output).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sample: Option<u64>,
@@ -86,6 +89,7 @@ impl Problem {
             iterations: None,
             residual: None,
             dof: None,
+            attempts: None,
             sample: None,
             channel: None,
             request_id: None,
@@ -115,6 +119,10 @@ impl Problem {
             JobFailure::Refused { message } => {
                 Self::new("simulation-refused", "The model refused the request", 422, message.clone())
             }
+            JobFailure::AttemptsExhausted { message, attempts } => Self {
+                attempts: Some(*attempts),
+                ..Self::new("attempts-exhausted", "Every attempt at the job was lost", 500, message.clone())
+            },
             JobFailure::Internal => {
                 Self::new("internal", "Internal error", 500, "the job stopped on an internal error; it has been logged")
             }

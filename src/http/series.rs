@@ -374,26 +374,31 @@ impl ApiError {
 }
 
 /// Follows a job's signal from its first chunk, through every chunk as it is produced, to its end.
-pub async fn follow(store: Arc<dyn Store>, id: JobId, selection: Selection, mut encoder: Box<dyn Encoder>, tx: Sender) {
+///
+/// Chunks are read from the job's current attempt. A job rescued mid-stream runs again from its start
+/// and produces the same chunks (same request, seed and chunk size), so the stream waits for the new
+/// attempt to reach the next chunk it has not sent and goes on from there: nothing is repeated or lost.
+pub async fn follow(
+    store: Arc<dyn Store>,
+    id: JobId,
+    selection: Selection,
+    mut encoder: Box<dyn Encoder>,
+    tx: Sender,
+    mut closing: tokio::sync::watch::Receiver<bool>,
+) {
     if !send(&tx, encoder.header()).await {
         return;
     }
-    let mut changes = match store.watch(id) {
-        Ok(rx) => rx,
-        Err(e) => {
-            let _ = send(&tx, encoder.end(0, &StreamEnd::Failed(Box::new(gone_problem(id, &e))))).await;
-            return;
-        }
-    };
+    let mut changes = store.hub().watch(id);
     let mut index = 0u64;
     let mut sent = 0u64;
     loop {
-        changes.borrow_and_update();
-        let how = match store.read(id, index) {
+        changes.mark_seen();
+        let how = match store.read_chunk(id, index).await {
             Ok(ChunkRead::Chunk(chunk)) => {
                 index += 1;
                 if chunk.start_sample >= selection.end && selection.end < selection.total {
-                    StreamEnd::Complete { status: status_word(&*store, id) }
+                    StreamEnd::Complete { status: status_word(&*store, id).await }
                 } else {
                     if let Some((first, columns)) = selection.cut(&chunk) {
                         sent += columns.first().map_or(0, |c| c.len() as u64);
@@ -406,21 +411,22 @@ pub async fn follow(store: Arc<dyn Store>, id: JobId, selection: Selection, mut 
                     }
                     // A window that ends before the signal does is complete now; otherwise the job's end says how it ended.
                     if sent >= selection.end - selection.first && selection.end < selection.total {
-                        StreamEnd::Complete { status: status_word(&*store, id) }
+                        StreamEnd::Complete { status: status_word(&*store, id).await }
                     } else {
                         continue;
                     }
                 }
             }
             Ok(ChunkRead::Pending) => {
-                if changes.changed().await.is_ok() {
-                    continue;
+                // A notification, or the poll interval: either way read again (a deleted job then says so).
+                // Once this instance has drained, the job finishes elsewhere: say so rather than wait.
+                if !*closing.borrow_and_update() {
+                    tokio::select! {
+                        () = changes.changed() => continue,
+                        _ = closing.changed() => {}
+                    }
                 }
-                // The job was removed while we waited: read again to learn how.
-                match store.read(id, index) {
-                    Ok(_) => continue,
-                    Err(e) => StreamEnd::Failed(Box::new(gone_problem(id, &e))),
-                }
+                StreamEnd::Failed(Box::new(ApiError::StreamInterrupted { retry_after_s: 1 }.problem_for(id)))
             }
             Ok(ChunkRead::Ended(end)) => match end {
                 SeriesEnd::Complete { .. } => StreamEnd::Complete { status: "succeeded" },
@@ -437,8 +443,8 @@ pub async fn follow(store: Arc<dyn Store>, id: JobId, selection: Selection, mut 
     }
 }
 
-fn status_word(store: &dyn Store, id: JobId) -> &'static str {
-    store.get(id).map_or("gone", |r| r.status.as_str())
+async fn status_word(store: &dyn Store, id: JobId) -> &'static str {
+    store.get(id).await.map_or("gone", |r| r.status.as_str())
 }
 
 /// The whole selection of a finished job as one JSON document, written column by column.
@@ -472,7 +478,7 @@ pub async fn write_json_document(
         let mut index = 0u64;
         let mut first_value = true;
         count = 0;
-        while let Ok(ChunkRead::Chunk(chunk)) = store.read(id, index) {
+        while let Ok(ChunkRead::Chunk(chunk)) = store.read_chunk(id, index).await {
             index += 1;
             let Some((_, columns)) = one.cut(&chunk) else { continue };
             let mut out = Vec::with_capacity(columns[0].len() * 12);

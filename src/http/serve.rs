@@ -1,7 +1,7 @@
 //! Serving with one graceful-shutdown future, the Kubernetes way: on the signal the service turns
 //! unready and refuses new jobs (503) but keeps serving reads and open streams while the jobs drain
-//! within the grace period; what remains is cancelled at the deadline; only then does the HTTP server
-//! stop, once the open streams have ended with their jobs.
+//! within the grace period; what still runs at the deadline is stopped and given back to the queue
+//! (another replica, or this one's next life, runs it); only then does the HTTP server stop.
 
 use super::state::AppState;
 use crate::jobs::DrainReport;
@@ -34,15 +34,18 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<DrainReport, ServeError> {
     let queue = state.queue().clone();
+    let runner = state.runner().clone();
+    let streams = state.clone();
     let grace = Duration::from_secs_f64(state.config().server.shutdown_grace_s);
     let (report_tx, report_rx) = oneshot::channel::<DrainReport>();
     // The one graceful-shutdown future: it resolves, and so closes the listener, only after the drain.
     let drained = async move {
         shutdown.await;
         queue.start_draining();
-        tracing::info!(grace_s = grace.as_secs_f64(), queued = queue.queue_depth(), "shutting down: draining jobs");
-        let report = queue.drain(grace).await;
-        tracing::info!(cancelled = report.cancelled, clean = report.clean, "jobs drained; stopping the server");
+        tracing::info!(grace_s = grace.as_secs_f64(), running = runner.running_jobs(), "shutting down: draining jobs");
+        let report = runner.drain(grace).await;
+        tracing::info!(released = report.released, clean = report.clean, "jobs drained; stopping the server");
+        streams.close_streams();
         let _ = report_tx.send(report);
     };
     let server = axum::serve(listener, super::app(state)).with_graceful_shutdown(drained).into_future();

@@ -324,29 +324,13 @@ mod tests {
     use crate::store::{JobStatus, SeriesPlan};
 
     fn record() -> JobRecord {
-        JobRecord {
-            id: JobId::now_v7(),
-            status: JobStatus::Succeeded,
-            created_at: chrono::Utc::now(),
-            started_at: None,
-            finished_at: None,
-            progress: 1.0,
-            eta_s: None,
-            cancel_requested: false,
-            request: serde_json::Value::Null,
-            fault_frequencies: serde_json::Value::Null,
-            plan: SeriesPlan {
-                channels: vec!["accel_x".into(), "accel_y".into(), "vel_x".into()],
-                units: vec!["m/s^2".into(), "m/s^2".into(), "m/s".into()],
-                sample_rate_hz: 25600.0,
-                total_samples: 2560,
-            },
-            run: serde_json::Value::Null,
-            summary: None,
-            error: None,
-            solver: Default::default(),
-            idempotency: None,
-        }
+        let plan = SeriesPlan {
+            channels: vec!["accel_x".into(), "accel_y".into(), "vel_x".into()],
+            units: vec!["m/s^2".into(), "m/s^2".into(), "m/s".into()],
+            sample_rate_hz: 25600.0,
+            total_samples: 2560,
+        };
+        JobRecord { status: JobStatus::Succeeded, progress: 1.0, ..JobRecord::queued("simulation", plan) }
     }
 
     fn pointers(params: SpectrumParams) -> Vec<String> {

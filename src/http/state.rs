@@ -1,16 +1,13 @@
-//! What every handler shares: configuration, the queue (and through it the store), metrics, caches.
+//! What every handler shares: configuration, the queue and the store, the runner (for the drain),
+//! metrics, caches.
 
 use super::analysis_runner::AnalysisRunner;
 use super::metrics::HttpMetrics;
 use super::spectrum_params::SpectrumCache;
 use crate::config::Config;
-use crate::jobs::{JobMetrics, JobQueue, Work};
-use crate::sim::Simulation;
-use crate::store::{MemoryStore, Store};
+use crate::jobs::{JobQueue, Runner};
+use crate::store::Store;
 use std::sync::Arc;
-
-/// Builds the work of a job from a validated simulation: `sim::run` in the service, a stand-in in tests.
-pub type WorkFactory = Arc<dyn Fn(&Simulation) -> Work + Send + Sync>;
 
 /// The state behind every handler; cheap to clone.
 #[derive(Clone)]
@@ -21,34 +18,22 @@ pub struct AppState {
 struct Inner {
     config: Config,
     queue: JobQueue,
+    runner: Runner,
     http_metrics: HttpMetrics,
-    work: WorkFactory,
     spectra: SpectrumCache,
     analyses: Arc<AnalysisRunner>,
+    closing: tokio::sync::watch::Sender<bool>,
 }
 
 impl AppState {
-    /// State with an in-memory store sized by `config`, running jobs with `work`.
-    pub fn new(config: Config, work: WorkFactory) -> Self {
-        let store: Arc<dyn Store> = Arc::new(MemoryStore::new(config.store.max_jobs, config.store.max_bytes));
-        let queue = JobQueue::new(
-            store,
-            config.jobs.queue_capacity,
-            config.jobs.effective_workers(),
-            config.jobs.retry_after_s,
-            config.store.max_bytes,
-            Arc::new(JobMetrics::default()),
-        );
+    /// State for `config` around a queue and the runner of this instance (see `cli::serve::start`).
+    pub fn new(config: Config, queue: JobQueue, runner: Runner) -> Self {
         let spectra = SpectrumCache::new(config.store.spectrum_cache_entries, config.store.spectrum_cache_bytes);
         // Analyses share the cores with the simulations; as many at once as there are workers.
         let analyses = Arc::new(AnalysisRunner::new(config.jobs.effective_workers()));
-        Self { inner: Arc::new(Inner { config, queue, http_metrics: HttpMetrics::default(), work, spectra, analyses }) }
-    }
-
-    /// State running real simulations (`sim::run` on the blocking pool).
-    pub fn with_simulator(config: Config) -> Self {
-        let chunk_samples = config.jobs.chunk_samples;
-        Self::new(config, crate::jobs::simulation::work_factory(chunk_samples))
+        let closing = tokio::sync::watch::channel(false).0;
+        let http_metrics = HttpMetrics::default();
+        Self { inner: Arc::new(Inner { config, queue, runner, http_metrics, spectra, analyses, closing }) }
     }
 
     /// The configuration.
@@ -59,6 +44,11 @@ impl AppState {
     /// The job queue.
     pub fn queue(&self) -> &JobQueue {
         &self.inner.queue
+    }
+
+    /// This instance's worker side.
+    pub fn runner(&self) -> &Runner {
+        &self.inner.runner
     }
 
     /// The store.
@@ -76,13 +66,19 @@ impl AppState {
         &self.inner.spectra
     }
 
+    /// Turns true once the drain is over: open streams of unfinished jobs end (their jobs went back to the
+    /// queue and finish elsewhere) instead of holding the shutdown.
+    pub fn closing(&self) -> tokio::sync::watch::Receiver<bool> {
+        self.inner.closing.subscribe()
+    }
+
+    /// Ends the open streams of unfinished jobs (see [`Self::closing`]).
+    pub fn close_streams(&self) {
+        self.inner.closing.send_replace(true);
+    }
+
     /// Where analyses run (blocking pool, bounded, with reused FFT planners).
     pub fn analyses(&self) -> &Arc<AnalysisRunner> {
         &self.inner.analyses
-    }
-
-    /// Builds a job's work.
-    pub fn work_for(&self, simulation: &Simulation) -> Work {
-        (self.inner.work)(simulation)
     }
 }

@@ -6,7 +6,7 @@ use crate::bearing::{CatalogEntry, ElementKind, FaultFrequencies, GeometrySpec};
 use crate::jobs::simulation::ChannelSummary;
 use crate::signal::Analysis;
 use crate::sim::{Plan, SimulationRequest};
-use crate::store::{JobId, JobRecord, JobStatus, SolverTotals};
+use crate::store::{AttemptRecord, JobId, JobRecord, JobStatus, SolverTotals};
 use chrono::{DateTime, Utc};
 use serde::Serialize;
 use utoipa::ToSchema;
@@ -89,6 +89,12 @@ pub struct SimulationStatus {
     pub started_at: Option<DateTime<Utc>>,
     /// When it ended.
     pub finished_at: Option<DateTime<Utc>>,
+    /// Attempts begun: 0 while first queued, 1 for a job that ran once; more when it was rescued after
+    /// its instance was lost or given back at a shutdown (it then ran again from its start).
+    #[schema(example = 1)]
+    pub attempt: u32,
+    /// The earlier attempts that did not finish the job, and why each ended (empty unless rescued).
+    pub previous_attempts: Vec<AttemptRecord>,
     /// The request with the preset applied and every default filled in: what actually runs.
     #[schema(value_type = SimulationRequest)]
     pub request: serde_json::Value,
@@ -122,6 +128,8 @@ impl SimulationStatus {
             created_at: record.created_at,
             started_at: record.started_at,
             finished_at: record.finished_at,
+            attempt: record.attempt,
+            previous_attempts: record.previous_attempts.clone(),
             request: record.request.clone(),
             fault_frequencies: record.fault_frequencies.clone(),
             plan: record.run.clone(),

@@ -1,10 +1,18 @@
 //! What a running job sees: where to put its chunks, where to report progress, when to stop.
+//!
+//! The work runs on a blocking thread and never touches the database itself: chunks and progress go
+//! through a bounded channel to the attempt's writer task on the async runtime, which writes them in
+//! batches, fenced by the attempt's lease. A full channel blocks the work (backpressure); a fenced
+//! write stops it.
 
-use crate::store::{JobFailure, JobId, SeriesPlan, SolverTotals, Store, StoreError, StoredChunk, read_channel};
+use crate::store::{
+    JobFailure, JobId, ProgressUpdate, SeriesPlan, SolverTotals, Store, StoreError, StoredChunk, read_channel,
+};
 use std::sync::Arc;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, oneshot, watch};
 
 /// The work of one job: runs on the blocking pool, returns how it went.
 pub type Work = Box<dyn FnOnce(&RunContext) -> Result<RunOutcome, RunError> + Send + 'static>;
@@ -21,8 +29,8 @@ pub struct RunOutcome {
 /// A job that did not run to its end.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RunError {
-    /// It saw the cancellation flag and stopped.
-    #[error("cancelled after {steps} steps")]
+    /// It saw the stop flag and stopped (the flag's [`StopReason`] says who asked).
+    #[error("stopped after {steps} steps")]
     Cancelled {
         /// Internal steps taken before the stop (estimated from the simulated time when the run does not count them).
         steps: u64,
@@ -32,11 +40,67 @@ pub enum RunError {
     Failed(#[from] JobFailure),
 }
 
-/// Progress is written to the store at most this often (it wakes every follower).
+/// Why a running attempt was asked to stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum StopReason {
+    /// Not asked.
+    None = 0,
+    /// A client cancelled the job: it ends `cancelled`.
+    Cancelled = 1,
+    /// This instance is shutting down: the job goes back to the queue.
+    Shutdown = 2,
+    /// This instance could not beat within its lease: another instance rescues the job; write nothing.
+    LeaseLost = 3,
+    /// A write was fenced: the attempt no longer owns the job; write nothing.
+    Fenced = 4,
+}
+
+/// The flag a run checks between step batches, with the reason of the first stop asked.
+#[derive(Debug, Default)]
+pub struct StopFlag {
+    flag: AtomicBool,
+    reason: AtomicU8,
+}
+
+impl StopFlag {
+    /// Asks the run to stop for `reason`; the first reason asked is kept.
+    pub fn stop(&self, reason: StopReason) {
+        let _ = self.reason.compare_exchange(StopReason::None as u8, reason as u8, Ordering::AcqRel, Ordering::Acquire);
+        self.flag.store(true, Ordering::Release);
+    }
+
+    /// Why the run was asked to stop.
+    pub fn reason(&self) -> StopReason {
+        match self.reason.load(Ordering::Acquire) {
+            1 => StopReason::Cancelled,
+            2 => StopReason::Shutdown,
+            3 => StopReason::LeaseLost,
+            4 => StopReason::Fenced,
+            _ => StopReason::None,
+        }
+    }
+
+    /// The flag itself, for `sim::run`.
+    pub fn flag(&self) -> &AtomicBool {
+        &self.flag
+    }
+}
+
+/// What the work sends its writer.
+#[derive(Debug)]
+pub(crate) enum WriterMessage {
+    /// The next chunk.
+    Chunk(StoredChunk),
+    /// Answer once everything sent before is written.
+    Flush(oneshot::Sender<Result<(), StoreError>>),
+}
+
+/// Progress is recorded at most this often (each write wakes every follower).
 const PROGRESS_INTERVAL: Duration = Duration::from_millis(200);
 
 struct ProgressState {
-    last_written: Option<Instant>,
+    last_sent: Option<Instant>,
     last_fraction: f64,
 }
 
@@ -45,56 +109,41 @@ pub struct RunContext {
     id: JobId,
     plan: SeriesPlan,
     store: Arc<dyn Store>,
-    cancel: Arc<AtomicBool>,
+    stop: Arc<StopFlag>,
+    writer: mpsc::Sender<WriterMessage>,
+    progress_tx: watch::Sender<Option<ProgressUpdate>>,
+    runtime: tokio::runtime::Handle,
     next_index: AtomicU64,
     samples_emitted: AtomicU64,
     started: Instant,
     progress: Mutex<ProgressState>,
 }
 
-/// Runs `work` on this thread against a throwaway in-memory store: a job's work without the queue
-/// (tests, tools). Returns the samples emitted.
-pub fn run_in_place(work: Work, plan: SeriesPlan) -> (u64, Result<RunOutcome, RunError>) {
-    let store: Arc<dyn Store> = Arc::new(crate::store::MemoryStore::new(1, u64::MAX));
-    let id = JobId::now_v7();
-    let record = crate::store::JobRecord {
-        id,
-        status: crate::store::JobStatus::Running,
-        created_at: chrono::Utc::now(),
-        started_at: Some(chrono::Utc::now()),
-        finished_at: None,
-        progress: 0.0,
-        eta_s: None,
-        cancel_requested: false,
-        request: serde_json::Value::Null,
-        fault_frequencies: serde_json::Value::Null,
-        plan: plan.clone(),
-        run: serde_json::Value::Null,
-        summary: None,
-        error: None,
-        solver: Default::default(),
-        idempotency: None,
-    };
-    if store.insert(record).is_err() {
-        return (0, Err(RunError::Failed(JobFailure::Internal)));
-    }
-    let ctx = RunContext::new(id, plan, store, Arc::new(AtomicBool::new(false)));
-    let result = work(&ctx);
-    (ctx.samples_emitted(), result)
-}
-
 impl RunContext {
-    pub(crate) fn new(id: JobId, plan: SeriesPlan, store: Arc<dyn Store>, cancel: Arc<AtomicBool>) -> Self {
-        Self {
+    /// A context writing through `writer`; returns it with the receiver of its progress.
+    pub(crate) fn new(
+        id: JobId,
+        plan: SeriesPlan,
+        store: Arc<dyn Store>,
+        stop: Arc<StopFlag>,
+        writer: mpsc::Sender<WriterMessage>,
+        runtime: tokio::runtime::Handle,
+    ) -> (Self, watch::Receiver<Option<ProgressUpdate>>) {
+        let (progress_tx, progress_rx) = watch::channel(None);
+        let ctx = Self {
             id,
             plan,
             store,
-            cancel,
+            stop,
+            writer,
+            progress_tx,
+            runtime,
             next_index: AtomicU64::new(0),
             samples_emitted: AtomicU64::new(0),
             started: Instant::now(),
-            progress: Mutex::new(ProgressState { last_written: None, last_fraction: 0.0 }),
-        }
+            progress: Mutex::new(ProgressState { last_sent: None, last_fraction: 0.0 }),
+        };
+        (ctx, progress_rx)
     }
 
     /// The job's id (for logs).
@@ -102,14 +151,14 @@ impl RunContext {
         self.id
     }
 
-    /// The flag the run must check between step batches; set by DELETE or shutdown.
+    /// The flag the run must check between step batches; set by DELETE, shutdown or a lost lease.
     pub fn cancel_flag(&self) -> &AtomicBool {
-        &self.cancel
+        self.stop.flag()
     }
 
-    /// True once cancellation was asked for.
+    /// True once a stop was asked for.
     pub fn is_cancelled(&self) -> bool {
-        self.cancel.load(Ordering::Relaxed)
+        self.cancel_flag().load(Ordering::Relaxed)
     }
 
     /// Samples per channel emitted so far.
@@ -117,7 +166,8 @@ impl RunContext {
         self.samples_emitted.load(Ordering::Relaxed)
     }
 
-    /// Stores the next chunk: one vector per planned channel, all of one length.
+    /// Hands the next chunk to the writer: one vector per planned channel, all of one length. Blocks while
+    /// the writer is behind; fails when the attempt was stopped (its writes are no longer wanted).
     pub fn emit(&self, samples: Vec<Vec<f32>>) -> Result<(), RunError> {
         let len = samples.first().map_or(0, Vec::len);
         if samples.len() != self.plan.channels.len() || samples.iter().any(|c| c.len() != len) {
@@ -131,10 +181,12 @@ impl RunContext {
         }
         let start_sample = self.samples_emitted.fetch_add(len as u64, Ordering::Relaxed);
         let index = self.next_index.fetch_add(1, Ordering::Relaxed);
-        self.store.append(self.id, StoredChunk { index, start_sample, samples }).map_err(|e| {
-            tracing::error!(job = %self.id, error = %e, "the store refused a chunk");
-            RunError::Failed(JobFailure::Internal)
-        })
+        let chunk = StoredChunk { index, start_sample, samples };
+        if self.writer.blocking_send(WriterMessage::Chunk(chunk)).is_err() {
+            // The writer stopped: a fenced write or a stop set the flag, and the worker decides by its reason.
+            return Err(RunError::Cancelled { steps: 0 });
+        }
+        Ok(())
     }
 
     /// One channel of everything emitted so far, widened to f64 (for indicators once the run is over).
@@ -143,15 +195,23 @@ impl RunContext {
             tracing::error!(job = %self.id, channel, "read of a channel the job does not have");
             return Err(RunError::Failed(JobFailure::Internal));
         }
+        let (done_tx, done_rx) = oneshot::channel();
+        if self.writer.blocking_send(WriterMessage::Flush(done_tx)).is_err() {
+            return Err(RunError::Cancelled { steps: 0 });
+        }
+        match done_rx.blocking_recv() {
+            Ok(Ok(())) => {}
+            _ => return Err(RunError::Cancelled { steps: 0 }),
+        }
         // The plan was checked against the store's byte budget before the job was accepted.
         let samples = usize::try_from(self.samples_emitted()).unwrap_or(0);
-        read_channel(&*self.store, self.id, channel, samples).map_err(|e| {
+        self.runtime.block_on(read_channel(&*self.store, self.id, channel, samples)).map_err(|e| {
             tracing::error!(job = %self.id, error = %e, "the job's signal cannot be read back");
             RunError::Failed(JobFailure::Internal)
         })
     }
 
-    /// Records the simulated fraction (0..1) and the ETA it implies; written to the store at a bounded rate.
+    /// Records the simulated fraction (0..1) and the ETA it implies; handed to the writer at a bounded rate.
     pub fn report_progress(&self, fraction: f64) {
         if !fraction.is_finite() {
             return;
@@ -160,25 +220,15 @@ impl RunContext {
         let now = Instant::now();
         {
             let mut state = self.progress.lock().unwrap_or_else(|e| e.into_inner());
-            let due = state.last_written.is_none_or(|t| now.duration_since(t) >= PROGRESS_INTERVAL);
+            let due = state.last_sent.is_none_or(|t| now.duration_since(t) >= PROGRESS_INTERVAL);
             if !due || fraction <= state.last_fraction {
                 return;
             }
-            state.last_written = Some(now);
+            state.last_sent = Some(now);
             state.last_fraction = fraction;
         }
         let elapsed = now.duration_since(self.started).as_secs_f64();
         let eta_s = (fraction > 0.0).then(|| elapsed * (1.0 - fraction) / fraction);
-        let result: Result<_, StoreError> = self.store.update(self.id, &mut |r| {
-            if r.status.is_terminal() || fraction <= r.progress {
-                return false;
-            }
-            r.progress = fraction;
-            r.eta_s = eta_s;
-            true
-        });
-        if let Err(e) = result {
-            tracing::warn!(job = %self.id, error = %e, "progress not recorded");
-        }
+        self.progress_tx.send_replace(Some(ProgressUpdate { fraction, eta_s }));
     }
 }

@@ -1,14 +1,23 @@
-//! The job queue, workers on the blocking pool, the job state machine, progress and cancellation.
+//! Jobs: admission into the store's queue, the worker side of an instance (claims, heartbeats,
+//! rescue, retention, cancellation), one attempt's run, and the job kinds.
 //!
-//! The queue knows nothing of physics: a job is a plan (what it will stream) and a closure the
-//! worker runs on the blocking pool with a [`RunContext`] (emit chunks, report progress, watch the
-//! cancellation flag). `simulation` builds that closure around `sim::run`.
+//! The queue knows nothing of physics: a job is typed data ([`Job`]) that the store keeps as JSON,
+//! and a worker turns it back into work through the [`Registry`]. `simulation` is the one kind today.
 
 mod context;
+mod job;
 mod metrics;
 mod queue;
+mod runner;
 pub mod simulation;
+mod worker;
 
-pub use context::{RunContext, RunError, RunOutcome, Work, run_in_place};
+pub use context::{RunContext, RunError, RunOutcome, StopFlag, StopReason, Work};
+pub use job::{Job, Registry};
 pub use metrics::{DURATION_BUCKETS_S, JobMetrics, JobMetricsSnapshot};
-pub use queue::{CancelOutcome, DrainReport, JobQueue, NewJob, SubmitError, Submitted};
+pub use queue::{Admission, JobQueue, NewJob, SubmitError, Submitted};
+pub use runner::{DrainReport, Runner, RunnerConfig};
+pub use simulation::{SimulationJob, WorkFactory};
+pub use worker::run_in_place;
+
+pub use crate::store::CancelOutcome;

@@ -1,22 +1,70 @@
 //! The work of a simulation job: `sim::run` on the blocking pool, its chunks into the store, its
 //! errors as job failures that carry the solver's numbers, and the per-channel summary of the signal.
 
-use super::{RunContext, RunError, RunOutcome, Work};
-use crate::http::WorkFactory;
+use super::{Job, RunContext, RunError, RunOutcome, Work};
 use crate::signal::{SignalError, time_indicators};
-use crate::sim::{Flow, SimError, Simulation, run};
+use crate::sim::{Flow, Limits, SimError, Simulation, SimulationRequest, normalize, run};
 use crate::solver::{SolverError, SystemError};
 use crate::store::{JobFailure, SolverTotals};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use utoipa::ToSchema;
 
 /// Largest chunk a job emits (samples per channel), whatever the configuration says.
 pub const MAX_CHUNK_SAMPLES: usize = 1 << 20;
 
-/// The factory the service uses for every simulation job: chunks of `chunk_samples` samples per channel.
-pub fn work_factory(chunk_samples: usize) -> WorkFactory {
-    Arc::new(move |simulation: &Simulation| simulation_work(simulation.clone(), chunk_samples))
+/// Builds the work of a validated simulation emitting chunks of the given size: `sim::run` in the
+/// service, a stand-in in tests.
+pub type WorkFactory = Arc<dyn Fn(&Simulation, usize) -> Work + Send + Sync>;
+
+/// A simulation job as stored: the normalized request (every default filled in, so it means the same
+/// to any replica and any later version) and the chunk size its attempts all use, so that a retried
+/// attempt produces the same chunks as the one it replaces.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimulationJob {
+    /// The normalized request.
+    pub request: SimulationRequest,
+    /// Samples per channel in each chunk.
+    pub chunk_samples: usize,
+}
+
+/// Limits that refuse nothing: a stored job was checked against the limits when it was accepted, and
+/// a later configuration does not take back what was accepted.
+fn accepted_limits() -> Limits {
+    Limits {
+        max_duration_s: f64::INFINITY,
+        max_settle_s: f64::INFINITY,
+        max_internal_steps: u64::MAX,
+        min_sample_rate_hz: 0.0,
+        max_sample_rate_hz: f64::INFINITY,
+        max_channels: usize::MAX,
+    }
+}
+
+impl Job for SimulationJob {
+    const KIND: &'static str = "simulation";
+    type Context = WorkFactory;
+
+    fn into_work(self, factory: &Arc<WorkFactory>) -> Work {
+        let factory = Arc::clone(factory);
+        Box::new(move |ctx: &RunContext| {
+            // Normalising again rebuilds the model and its static state: solver work, done here on the
+            // blocking pool. It accepted this request once, so a refusal now is a bug.
+            let simulation = normalize(&self.request, &accepted_limits()).map_err(|errors| {
+                tracing::error!(?errors, "a stored simulation request no longer normalises");
+                RunError::Failed(JobFailure::Refused {
+                    message: errors.first().map_or_else(String::new, |e| format!("{}: {}", e.pointer, e.message)),
+                })
+            })?;
+            let work = factory(&simulation, self.chunk_samples);
+            work(ctx)
+        })
+    }
+}
+
+/// The factory the service uses for every simulation job: `sim::run`, chunked as the job says.
+pub fn real_work() -> WorkFactory {
+    Arc::new(|simulation: &Simulation, chunk_samples: usize| simulation_work(simulation.clone(), chunk_samples))
 }
 
 /// The work of one simulation: runs it, stores its chunks as they come, and summarises each channel at the end.
@@ -208,7 +256,8 @@ mod tests {
             sample_rate_hz: sim.config.output.sample_rate_hz,
             total_samples: sim.config.timing.output_samples,
         };
-        let (samples, result) = super::super::run_in_place(simulation_work(sim.clone(), 100), plan);
+        let (samples, result, chunks) = super::super::run_in_place(simulation_work(sim.clone(), 100), plan);
+        assert_eq!(chunks.iter().map(|c| c.len() as u64).sum::<u64>(), 512, "every sample is stored");
         assert_eq!(samples, 512, "0.02 s at 25.6 kHz");
         let outcome = result.unwrap();
         // Every planned step (settling and output, N = 40 per sample) and the filter's flush.

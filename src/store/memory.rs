@@ -1,38 +1,50 @@
-//! The in-memory store: records and f32 chunks under one lock, within a count and byte budget.
+//! The in-memory store: everything under one lock, gone with the process. For tests and for
+//! `store.backend = "memory"`; it keeps the same protocol as the SQL stores (leases, fencing,
+//! rescue, retention), which the conformance suite checks against all three.
 
+use super::rescue::{EndedAttempt, Next, after_attempt, lost_after};
 use super::{
-    ChunkRead, Inserted, JobId, JobRecord, JobStatus, JobStore, ListQuery, Page, ResultStore, SeriesEnd, StoreError,
-    StoredChunk,
+    AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
+    JobPayload, JobRecord, JobStatus, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, Page, ProgressUpdate, RescueReport,
+    Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
 };
+use chrono::{DateTime, Utc};
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard};
-use tokio::sync::watch;
-
-/// Ids of deleted or evicted jobs remembered (to answer 410 rather than 404); 16 bytes each.
-const TOMBSTONES: usize = 100_000;
+use std::time::{Duration, Instant};
 
 struct Entry {
     record: JobRecord,
+    payload: JobPayload,
+    max_attempts: u32,
+    lost_attempts: u32,
+    owner: Option<InstanceId>,
+    claimed_at: Option<DateTime<Utc>>,
     chunks: Vec<Arc<StoredChunk>>,
     end: Option<SeriesEnd>,
     bytes: u64,
-    changed: watch::Sender<u64>,
 }
 
 impl Entry {
-    fn bump(&self) {
-        self.changed.send_modify(|v| *v = v.wrapping_add(1));
+    fn holds(&self, lease: &Lease) -> bool {
+        self.record.status == JobStatus::Running
+            && self.record.attempt == lease.attempt
+            && self.owner == Some(lease.owner)
     }
+}
+
+struct Registered {
+    name: String,
+    beat: Instant,
 }
 
 #[derive(Default)]
 struct Inner {
     jobs: BTreeMap<JobId, Entry>,
-    keys: HashMap<String, JobId>,
-    finished: VecDeque<JobId>,
+    keys: HashMap<(String, String), JobId>,
     tombstones: HashSet<JobId>,
     tombstone_order: VecDeque<JobId>,
-    bytes: u64,
+    instances: HashMap<InstanceId, Registered>,
 }
 
 impl Inner {
@@ -40,37 +52,115 @@ impl Inner {
         if self.tombstones.contains(&id) { StoreError::Gone(id) } else { StoreError::NotFound(id) }
     }
 
-    fn drop_job(&mut self, id: JobId) {
-        if let Some(entry) = self.jobs.remove(&id) {
-            self.bytes -= entry.bytes;
-            if let Some(tag) = &entry.record.idempotency {
-                self.keys.remove(&tag.key);
-            }
-            // Dropping the entry drops its watch sender, which wakes every follower.
+    fn entry(&mut self, id: JobId) -> Result<&mut Entry, StoreError> {
+        if !self.jobs.contains_key(&id) {
+            return Err(self.missing(id));
         }
-        self.finished.retain(|f| *f != id);
+        self.jobs.get_mut(&id).ok_or(StoreError::NotFound(id))
+    }
+
+    fn leased(&mut self, lease: &Lease) -> Result<&mut Entry, StoreError> {
+        let fenced = StoreError::Fenced { job: lease.job, attempt: lease.attempt };
+        match self.jobs.get_mut(&lease.job) {
+            Some(entry) if entry.holds(lease) => Ok(entry),
+            _ => Err(fenced),
+        }
+    }
+
+    fn drop_job(&mut self, id: JobId) {
+        if let Some(entry) = self.jobs.remove(&id)
+            && let Some(tag) = &entry.record.idempotency
+        {
+            self.keys.remove(&(entry.record.tenant.clone(), tag.key.clone()));
+        }
         if self.tombstones.insert(id) {
             self.tombstone_order.push_back(id);
-            if self.tombstone_order.len() > TOMBSTONES
+            if self.tombstone_order.len() as u64 > MAX_TOMBSTONES
                 && let Some(old) = self.tombstone_order.pop_front()
             {
                 self.tombstones.remove(&old);
             }
         }
     }
+
+    /// Ends the attempt of job `id` (its owner is gone or gave it back) and applies the rule of
+    /// [`after_attempt`]; returns the job's next state.
+    fn end_attempt(&mut self, id: JobId, ended: AttemptEnd) -> Option<Next> {
+        let instance = |owner: Option<InstanceId>, instances: &HashMap<InstanceId, Registered>| {
+            owner.map(|o| instances.get(&o).map_or_else(|| o.to_string(), |r| r.name.clone())).unwrap_or_default()
+        };
+        let name = instance(self.jobs.get(&id)?.owner, &self.instances);
+        let entry = self.jobs.get_mut(&id)?;
+        let now = now_micros();
+        entry.lost_attempts = lost_after(entry.lost_attempts, ended);
+        let attempt =
+            EndedAttempt { attempt: entry.record.attempt, instance: name, claimed_at: entry.claimed_at, ended };
+        let r = &mut entry.record;
+        let next = after_attempt(
+            &mut r.previous_attempts,
+            attempt,
+            entry.lost_attempts,
+            entry.max_attempts,
+            r.cancel_requested,
+            now,
+        );
+        entry.owner = None;
+        entry.chunks.clear();
+        entry.bytes = 0;
+        r.progress = 0.0;
+        r.eta_s = None;
+        match &next {
+            Next::Requeued => r.status = JobStatus::Queued,
+            Next::Cancelled => {
+                r.status = JobStatus::Cancelled;
+                r.finished_at = Some(now);
+                entry.end = Some(SeriesEnd::Cancelled { samples: 0 });
+            }
+            Next::Failed(failure) => {
+                r.status = JobStatus::Failed;
+                r.finished_at = Some(now);
+                r.error = Some(failure.clone());
+                entry.end = Some(SeriesEnd::Failed { samples: 0, failure: failure.clone() });
+            }
+        }
+        Some(next)
+    }
+
+    /// Ends the attempts of every running job owned by `dead`; removes those instances.
+    fn rescue_owned_by(&mut self, dead: &HashSet<InstanceId>, report: &mut RescueReport) {
+        let lost: Vec<JobId> = self
+            .jobs
+            .iter()
+            .filter(|(_, e)| e.record.status == JobStatus::Running && e.owner.is_some_and(|o| dead.contains(&o)))
+            .map(|(id, _)| *id)
+            .collect();
+        for id in lost {
+            match self.end_attempt(id, AttemptEnd::InstanceLost) {
+                Some(Next::Requeued) => report.requeued.push(id),
+                Some(Next::Cancelled) => report.cancelled.push(id),
+                Some(Next::Failed(_)) => report.failed.push(id),
+                None => {}
+            }
+        }
+        for id in dead {
+            if self.instances.remove(id).is_some() {
+                report.instances_removed += 1;
+            }
+        }
+    }
 }
 
-/// Jobs and signals in memory; the oldest finished jobs are evicted to stay within the budget.
+/// Jobs, signals and instances in memory.
+#[derive(Default)]
 pub struct MemoryStore {
     inner: Mutex<Inner>,
-    max_jobs: usize,
-    max_bytes: u64,
+    hub: Arc<Hub>,
 }
 
 impl MemoryStore {
-    /// A store keeping at most `max_jobs` jobs and `max_bytes` bytes of signal (finished jobs are evicted first).
-    pub fn new(max_jobs: usize, max_bytes: u64) -> Self {
-        Self { inner: Mutex::new(Inner::default()), max_jobs, max_bytes }
+    /// An empty store.
+    pub fn new() -> Self {
+        Self::default()
     }
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
@@ -79,60 +169,65 @@ impl MemoryStore {
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    fn enforce_budget(&self, inner: &mut Inner) {
-        while (inner.jobs.len() > self.max_jobs || inner.bytes > self.max_bytes)
-            && let Some(oldest) = inner.finished.front().copied()
-        {
-            tracing::info!(job = %oldest, bytes = inner.bytes, jobs = inner.jobs.len(), "evicting the oldest finished job");
-            inner.drop_job(oldest);
+    fn wake(&self, ids: impl IntoIterator<Item = JobId>) {
+        for id in ids {
+            self.hub.job_changed(id);
         }
     }
 }
 
-impl JobStore for MemoryStore {
-    fn insert(&self, record: JobRecord) -> Result<Inserted, StoreError> {
+#[async_trait::async_trait]
+impl Store for MemoryStore {
+    fn backend(&self) -> &'static str {
+        "memory"
+    }
+
+    fn hub(&self) -> &Arc<Hub> {
+        &self.hub
+    }
+
+    async fn insert(&self, job: NewJobRow, queue_capacity: u64) -> Result<Inserted, StoreError> {
         let mut inner = self.lock();
-        if inner.jobs.contains_key(&record.id) {
+        let record = job.record;
+        if inner.jobs.contains_key(&record.id) || inner.tombstones.contains(&record.id) {
             return Err(StoreError::Duplicate(record.id));
         }
-        if let Some(tag) = &record.idempotency
-            && let Some(existing) = inner.keys.get(&tag.key).and_then(|id| inner.jobs.get(id))
+        let key = record.idempotency.as_ref().map(|t| (record.tenant.clone(), t.key.clone()));
+        if let Some(key) = &key
+            && let Some(existing) = inner.keys.get(key).and_then(|id| inner.jobs.get(id))
         {
             return Ok(Inserted::Existing(Box::new(existing.record.clone())));
         }
-        if let Some(tag) = &record.idempotency {
-            inner.keys.insert(tag.key.clone(), record.id);
+        let queued = inner.jobs.values().filter(|e| e.record.status == JobStatus::Queued).count() as u64;
+        if queued >= queue_capacity {
+            return Ok(Inserted::QueueFull { queued });
         }
-        let (changed, _) = watch::channel(0);
-        inner.jobs.insert(record.id, Entry { record, chunks: Vec::new(), end: None, bytes: 0, changed });
-        self.enforce_budget(&mut inner);
+        if let Some(key) = key {
+            inner.keys.insert(key, record.id);
+        }
+        let entry = Entry {
+            record,
+            payload: job.payload,
+            max_attempts: job.max_attempts,
+            lost_attempts: 0,
+            owner: None,
+            claimed_at: None,
+            chunks: Vec::new(),
+            end: None,
+            bytes: 0,
+        };
+        inner.jobs.insert(entry.record.id, entry);
+        drop(inner);
+        self.hub.job_queued();
         Ok(Inserted::New)
     }
 
-    fn get(&self, id: JobId) -> Result<JobRecord, StoreError> {
+    async fn get(&self, id: JobId) -> Result<JobRecord, StoreError> {
         let inner = self.lock();
         inner.jobs.get(&id).map(|e| e.record.clone()).ok_or_else(|| inner.missing(id))
     }
 
-    fn update(&self, id: JobId, change: &mut dyn FnMut(&mut JobRecord) -> bool) -> Result<JobRecord, StoreError> {
-        let mut inner = self.lock();
-        let Some(entry) = inner.jobs.get_mut(&id) else {
-            return Err(inner.missing(id));
-        };
-        let was_terminal = entry.record.status.is_terminal();
-        if !change(&mut entry.record) {
-            return Ok(entry.record.clone());
-        }
-        entry.bump();
-        let record = entry.record.clone();
-        if !was_terminal && record.status.is_terminal() {
-            inner.finished.push_back(id);
-            self.enforce_budget(&mut inner);
-        }
-        Ok(record)
-    }
-
-    fn list(&self, query: &ListQuery) -> Page {
+    async fn list(&self, query: &ListQuery) -> Result<Page, StoreError> {
         let inner = self.lock();
         let upper = match query.cursor {
             Some(c) => std::ops::Bound::Excluded(c),
@@ -147,60 +242,53 @@ impl JobStore for MemoryStore {
         let records: Vec<JobRecord> = matching.by_ref().take(query.limit).cloned().collect();
         let more = matching.next().is_some();
         let next_cursor = if more { records.last().map(|r| r.id) } else { None };
-        Page { records, next_cursor }
+        Ok(Page { records, next_cursor })
     }
 
-    fn remove(&self, id: JobId) -> Result<(), StoreError> {
+    async fn find_by_idempotency_key(&self, tenant: &str, key: &str) -> Result<Option<JobRecord>, StoreError> {
+        let inner = self.lock();
+        let id = inner.keys.get(&(tenant.to_string(), key.to_string()));
+        Ok(id.and_then(|id| inner.jobs.get(id)).map(|e| e.record.clone()))
+    }
+
+    async fn cancel(&self, id: JobId) -> Result<CancelOutcome, StoreError> {
         let mut inner = self.lock();
-        if !inner.jobs.contains_key(&id) {
-            return Err(inner.missing(id));
+        let entry = inner.entry(id)?;
+        let outcome = match entry.record.status {
+            JobStatus::Queued => {
+                entry.record.status = JobStatus::Cancelled;
+                entry.record.cancel_requested = true;
+                entry.record.finished_at = Some(now_micros());
+                entry.end = Some(SeriesEnd::Cancelled { samples: 0 });
+                CancelOutcome::Cancelled(entry.record.clone())
+            }
+            JobStatus::Running => {
+                entry.record.cancel_requested = true;
+                CancelOutcome::Stopping(entry.record.clone())
+            }
+            _ => {
+                inner.drop_job(id);
+                CancelOutcome::Deleted
+            }
+        };
+        drop(inner);
+        if matches!(outcome, CancelOutcome::Stopping(_)) {
+            self.hub.cancel_requested(id);
         }
+        self.wake([id]);
+        Ok(outcome)
+    }
+
+    async fn delete(&self, id: JobId) -> Result<(), StoreError> {
+        let mut inner = self.lock();
+        inner.entry(id)?;
         inner.drop_job(id);
+        drop(inner);
+        self.wake([id]);
         Ok(())
     }
 
-    fn find_by_idempotency_key(&self, key: &str) -> Option<JobRecord> {
-        let inner = self.lock();
-        inner.keys.get(key).and_then(|id| inner.jobs.get(id)).map(|e| e.record.clone())
-    }
-
-    fn count_by_status(&self) -> Vec<(JobStatus, usize)> {
-        let inner = self.lock();
-        JobStatus::ALL.iter().map(|s| (*s, inner.jobs.values().filter(|e| e.record.status == *s).count())).collect()
-    }
-
-    fn watch(&self, id: JobId) -> Result<watch::Receiver<u64>, StoreError> {
-        let inner = self.lock();
-        inner.jobs.get(&id).map(|e| e.changed.subscribe()).ok_or_else(|| inner.missing(id))
-    }
-}
-
-impl ResultStore for MemoryStore {
-    fn append(&self, id: JobId, chunk: StoredChunk) -> Result<(), StoreError> {
-        let mut inner = self.lock();
-        let bytes = chunk.bytes();
-        let Some(entry) = inner.jobs.get_mut(&id) else {
-            return Err(inner.missing(id));
-        };
-        entry.bytes += bytes;
-        entry.chunks.push(Arc::new(chunk));
-        entry.bump();
-        inner.bytes += bytes;
-        self.enforce_budget(&mut inner);
-        Ok(())
-    }
-
-    fn close(&self, id: JobId, end: SeriesEnd) -> Result<(), StoreError> {
-        let mut inner = self.lock();
-        let Some(entry) = inner.jobs.get_mut(&id) else {
-            return Err(inner.missing(id));
-        };
-        entry.end = Some(end);
-        entry.bump();
-        Ok(())
-    }
-
-    fn read(&self, id: JobId, index: u64) -> Result<ChunkRead, StoreError> {
+    async fn read_chunk(&self, id: JobId, index: u64) -> Result<ChunkRead, StoreError> {
         let inner = self.lock();
         let Some(entry) = inner.jobs.get(&id) else {
             return Err(inner.missing(id));
@@ -213,163 +301,219 @@ impl ResultStore for MemoryStore {
         })
     }
 
-    fn bytes_used(&self) -> u64 {
-        self.lock().bytes
+    async fn chunk_count(&self, id: JobId) -> Result<u64, StoreError> {
+        let inner = self.lock();
+        inner.jobs.get(&id).map(|e| e.chunks.len() as u64).ok_or_else(|| inner.missing(id))
     }
-}
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::store::{IdempotencyTag, SeriesPlan};
-    use chrono::Utc;
+    async fn queued_count(&self) -> Result<u64, StoreError> {
+        Ok(self.lock().jobs.values().filter(|e| e.record.status == JobStatus::Queued).count() as u64)
+    }
 
-    fn record(key: Option<&str>) -> JobRecord {
-        JobRecord {
-            id: JobId::now_v7(),
-            status: JobStatus::Queued,
-            created_at: Utc::now(),
-            started_at: None,
-            finished_at: None,
-            progress: 0.0,
-            eta_s: None,
-            cancel_requested: false,
-            request: serde_json::json!({}),
-            fault_frequencies: serde_json::json!({}),
-            plan: SeriesPlan {
-                channels: vec!["accel_y".into()],
-                units: vec!["m/s^2".into()],
-                sample_rate_hz: 1000.0,
-                total_samples: 100,
-            },
-            run: serde_json::json!({}),
-            summary: None,
-            error: None,
-            solver: Default::default(),
-            idempotency: key.map(|k| IdempotencyTag { key: k.into(), body_hash: 7 }),
+    async fn stats(&self) -> Result<StoreStats, StoreError> {
+        let inner = self.lock();
+        Ok(StoreStats {
+            jobs_by_status: JobStatus::ALL
+                .iter()
+                .map(|s| (*s, inner.jobs.values().filter(|e| e.record.status == *s).count() as u64))
+                .collect(),
+            chunk_rows: inner.jobs.values().map(|e| e.chunks.len() as u64).sum(),
+            signal_bytes: inner.jobs.values().map(|e| e.bytes).sum(),
+            tombstones: inner.tombstones.len() as u64,
+            instances: inner.instances.len() as u64,
+        })
+    }
+
+    async fn register(&self, me: &Instance) -> Result<RescueReport, StoreError> {
+        let mut inner = self.lock();
+        // One process holds a memory store: every other instance in it is a previous life.
+        let dead: HashSet<InstanceId> = inner.instances.keys().copied().filter(|id| *id != me.id).collect();
+        let mut report = RescueReport::default();
+        inner.rescue_owned_by(&dead, &mut report);
+        inner.instances.insert(me.id, Registered { name: me.name.clone(), beat: Instant::now() });
+        drop(inner);
+        self.wake(report.requeued.iter().chain(&report.failed).chain(&report.cancelled).copied());
+        if !report.requeued.is_empty() {
+            self.hub.job_queued();
         }
+        Ok(report)
     }
 
-    fn chunk(index: u64, n: usize) -> StoredChunk {
-        StoredChunk { index, start_sample: index * n as u64, samples: vec![vec![index as f32; n]] }
+    async fn heartbeat(&self, me: InstanceId) -> Result<Beat, StoreError> {
+        Ok(match self.lock().instances.get_mut(&me) {
+            Some(r) => {
+                r.beat = Instant::now();
+                Beat::Alive
+            }
+            None => Beat::Forgotten,
+        })
     }
 
-    fn finish(store: &MemoryStore, id: JobId) {
-        store
-            .update(id, &mut |r| {
-                r.status = JobStatus::Succeeded;
-                true
-            })
-            .unwrap();
+    async fn deregister(&self, me: InstanceId) -> Result<(), StoreError> {
+        let mut inner = self.lock();
+        let mut report = RescueReport::default();
+        inner.rescue_owned_by(&HashSet::from([me]), &mut report);
+        drop(inner);
+        self.wake(report.requeued.iter().chain(&report.failed).chain(&report.cancelled).copied());
+        Ok(())
     }
 
-    #[test]
-    fn chunks_read_in_order_then_end() {
-        let store = MemoryStore::new(10, 1 << 20);
-        let r = record(None);
-        let id = r.id;
-        store.insert(r).unwrap();
-        assert!(matches!(store.read(id, 0).unwrap(), ChunkRead::Pending));
-        store.append(id, chunk(0, 10)).unwrap();
-        store.append(id, chunk(1, 10)).unwrap();
-        assert_eq!(store.bytes_used(), 80);
-        match store.read(id, 1).unwrap() {
-            ChunkRead::Chunk(c) => assert_eq!(c.samples[0][0], 1.0),
-            other => panic!("{other:?}"),
+    async fn rescue(&self, lease: Duration) -> Result<RescueReport, StoreError> {
+        let mut inner = self.lock();
+        let now = Instant::now();
+        let mut dead: HashSet<InstanceId> =
+            inner.instances.iter().filter(|(_, r)| now.duration_since(r.beat) > lease).map(|(id, _)| *id).collect();
+        // A running job whose owner is not registered at all has lost it too.
+        for entry in inner.jobs.values() {
+            if let Some(owner) = entry.owner
+                && entry.record.status == JobStatus::Running
+                && !inner.instances.contains_key(&owner)
+            {
+                dead.insert(owner);
+            }
         }
-        assert!(matches!(store.read(id, 2).unwrap(), ChunkRead::Pending));
-        store.close(id, SeriesEnd::Complete { samples: 20 }).unwrap();
-        assert!(matches!(store.read(id, 2).unwrap(), ChunkRead::Ended(SeriesEnd::Complete { samples: 20 })));
+        let mut report = RescueReport::default();
+        if !dead.is_empty() {
+            inner.rescue_owned_by(&dead, &mut report);
+        }
+        drop(inner);
+        self.wake(report.requeued.iter().chain(&report.failed).chain(&report.cancelled).copied());
+        if !report.requeued.is_empty() {
+            self.hub.job_queued();
+        }
+        Ok(report)
     }
 
-    #[test]
-    fn byte_budget_evicts_the_oldest_finished_job_which_then_is_gone() {
-        let store = MemoryStore::new(10, 100);
-        let (a, b) = (record(None), record(None));
-        let (ida, idb) = (a.id, b.id);
-        store.insert(a).unwrap();
-        store.insert(b).unwrap();
-        store.append(ida, chunk(0, 20)).unwrap();
-        finish(&store, ida);
-        // b is running: going over budget evicts the finished a, never b
-        store.append(idb, chunk(0, 20)).unwrap();
-        assert_eq!(store.get(ida).unwrap_err(), StoreError::Gone(ida));
-        assert_eq!(store.read(ida, 0).unwrap_err(), StoreError::Gone(ida));
-        assert!(store.get(idb).is_ok());
-        assert_eq!(store.bytes_used(), 80);
-        let unknown = JobId::now_v7();
-        assert_eq!(store.get(unknown).unwrap_err(), StoreError::NotFound(unknown));
+    async fn claim(&self, me: InstanceId, kinds: &[&str]) -> Result<Option<Claimed>, StoreError> {
+        let mut inner = self.lock();
+        let Some(id) = inner
+            .jobs
+            .iter()
+            .find(|(_, e)| e.record.status == JobStatus::Queued && kinds.contains(&e.record.kind.as_str()))
+            .map(|(id, _)| *id)
+        else {
+            return Ok(None);
+        };
+        let entry = inner.entry(id)?;
+        let now = now_micros();
+        entry.record.status = JobStatus::Running;
+        entry.record.attempt += 1;
+        entry.record.started_at.get_or_insert(now);
+        entry.owner = Some(me);
+        entry.claimed_at = Some(now);
+        let claimed = Claimed {
+            lease: Lease { job: id, attempt: entry.record.attempt, owner: me },
+            record: entry.record.clone(),
+            payload: entry.payload.clone(),
+        };
+        drop(inner);
+        self.wake([id]);
+        Ok(Some(claimed))
     }
 
-    #[test]
-    fn count_budget_evicts_finished_jobs_only() {
-        let store = MemoryStore::new(2, 1 << 20);
-        let ids: Vec<JobId> = (0..3)
-            .map(|_| {
-                let r = record(None);
-                let id = r.id;
-                store.insert(r).unwrap();
-                id
-            })
+    async fn cancel_requests(&self, me: InstanceId) -> Result<Vec<JobId>, StoreError> {
+        let inner = self.lock();
+        Ok(inner
+            .jobs
+            .iter()
+            .filter(|(_, e)| e.owner == Some(me) && e.record.status == JobStatus::Running && e.record.cancel_requested)
+            .map(|(id, _)| *id)
+            .collect())
+    }
+
+    async fn write(
+        &self,
+        lease: &Lease,
+        chunks: &[StoredChunk],
+        progress: Option<ProgressUpdate>,
+    ) -> Result<(), StoreError> {
+        let mut inner = self.lock();
+        let entry = inner.leased(lease)?;
+        for chunk in chunks {
+            if chunk.index != entry.chunks.len() as u64 {
+                return Err(StoreError::Corrupt(format!(
+                    "chunk {} of job {} written out of order (next is {})",
+                    chunk.index,
+                    lease.job,
+                    entry.chunks.len()
+                )));
+            }
+            entry.bytes += chunk.bytes();
+            entry.chunks.push(Arc::new(chunk.clone()));
+        }
+        if let Some(p) = progress
+            && p.fraction > entry.record.progress
+        {
+            entry.record.progress = p.fraction;
+            entry.record.eta_s = p.eta_s;
+        }
+        drop(inner);
+        self.wake([lease.job]);
+        Ok(())
+    }
+
+    async fn finish(&self, lease: &Lease, finish: Finish) -> Result<JobRecord, StoreError> {
+        let mut inner = self.lock();
+        let entry = inner.leased(lease)?;
+        let r = &mut entry.record;
+        r.status = finish.status;
+        r.finished_at = Some(now_micros());
+        r.eta_s = None;
+        r.solver = finish.solver;
+        if finish.status == JobStatus::Succeeded {
+            r.progress = 1.0;
+        }
+        r.summary = finish.summary;
+        r.error = finish.error;
+        entry.end = Some(finish.end);
+        entry.owner = None;
+        let record = entry.record.clone();
+        drop(inner);
+        self.wake([lease.job]);
+        Ok(record)
+    }
+
+    async fn release(&self, lease: &Lease, why: AttemptEnd) -> Result<(), StoreError> {
+        let mut inner = self.lock();
+        inner.leased(lease)?;
+        let next = inner.end_attempt(lease.job, why);
+        drop(inner);
+        self.wake([lease.job]);
+        if next == Some(Next::Requeued) {
+            self.hub.job_queued();
+        }
+        Ok(())
+    }
+
+    async fn expire(&self, retention: &Retention) -> Result<u64, StoreError> {
+        let mut inner = self.lock();
+        let now = Utc::now();
+        let mut finished: Vec<(DateTime<Utc>, JobId, u64)> = inner
+            .jobs
+            .iter()
+            .filter(|(_, e)| e.record.status.is_terminal())
+            .map(|(id, e)| (e.record.finished_at.unwrap_or(e.record.created_at), *id, e.bytes))
             .collect();
-        // Three active jobs over a budget of two: nothing finished, nothing evicted.
-        assert!(ids.iter().all(|id| store.get(*id).is_ok()));
-        finish(&store, ids[1]);
-        assert_eq!(store.get(ids[1]).unwrap_err(), StoreError::Gone(ids[1]));
-        assert!(store.get(ids[0]).is_ok() && store.get(ids[2]).is_ok());
-    }
-
-    #[test]
-    fn idempotency_key_returns_the_holder_until_removed() {
-        let store = MemoryStore::new(10, 1 << 20);
-        let first = record(Some("k1"));
-        let id = first.id;
-        store.insert(first).unwrap();
-        match store.insert(record(Some("k1"))).unwrap() {
-            Inserted::Existing(r) => assert_eq!(r.id, id),
-            Inserted::New => panic!("the key was taken"),
+        finished.sort();
+        let mut jobs = inner.jobs.len() as u64;
+        let mut bytes: u64 = inner.jobs.values().map(|e| e.bytes).sum();
+        let mut doomed = Vec::new();
+        for (finished_at, id, job_bytes) in finished {
+            let too_old = retention
+                .max_age
+                .is_some_and(|age| now.signed_duration_since(finished_at).to_std().is_ok_and(|elapsed| elapsed > age));
+            if !(too_old || jobs > retention.max_jobs || bytes > retention.max_bytes) {
+                break;
+            }
+            doomed.push(id);
+            jobs -= 1;
+            bytes -= job_bytes;
         }
-        store.remove(id).unwrap();
-        assert_eq!(store.insert(record(Some("k1"))).unwrap(), Inserted::New);
-    }
-
-    #[test]
-    fn list_is_newest_first_with_cursor_and_filter() {
-        let store = MemoryStore::new(100, 1 << 20);
-        let ids: Vec<JobId> = (0..5)
-            .map(|_| {
-                let r = record(None);
-                let id = r.id;
-                store.insert(r).unwrap();
-                id
-            })
-            .collect();
-        finish(&store, ids[3]);
-        let first = store.list(&ListQuery { limit: 2, cursor: None, status: None });
-        assert_eq!(first.records.iter().map(|r| r.id).collect::<Vec<_>>(), vec![ids[4], ids[3]]);
-        assert_eq!(first.next_cursor, Some(ids[3]));
-        let second = store.list(&ListQuery { limit: 2, cursor: first.next_cursor, status: None });
-        assert_eq!(second.records.iter().map(|r| r.id).collect::<Vec<_>>(), vec![ids[2], ids[1]]);
-        let last = store.list(&ListQuery { limit: 2, cursor: second.next_cursor, status: None });
-        assert_eq!(last.records.len(), 1);
-        assert_eq!(last.next_cursor, None);
-        let done = store.list(&ListQuery { limit: 10, cursor: None, status: Some(JobStatus::Succeeded) });
-        assert_eq!(done.records.len(), 1);
-        assert_eq!(done.records[0].id, ids[3]);
-    }
-
-    #[test]
-    fn watch_changes_on_append_and_closes_on_removal() {
-        let store = MemoryStore::new(10, 1 << 20);
-        let r = record(None);
-        let id = r.id;
-        store.insert(r).unwrap();
-        let mut rx = store.watch(id).unwrap();
-        rx.mark_unchanged();
-        store.append(id, chunk(0, 4)).unwrap();
-        assert!(rx.has_changed().unwrap());
-        rx.mark_unchanged();
-        store.remove(id).unwrap();
-        assert!(rx.has_changed().is_err(), "removal closes the watch");
+        for id in &doomed {
+            inner.drop_job(*id);
+        }
+        drop(inner);
+        self.wake(doomed.iter().copied());
+        Ok(doomed.len() as u64)
     }
 }

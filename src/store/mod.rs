@@ -1,18 +1,38 @@
-//! Job and result storage behind traits; in memory first.
+//! The durability boundary: one async, fallible trait for jobs, their signals and the instances that
+//! run them, with three backends: `memory` (ephemeral, for tests), `sqlite` (the default: one file,
+//! one process) and `postgres` (any number of replicas on one database).
 //!
-//! The traits are what a durable backend (SQLite, PostgreSQL, object storage) would implement;
-//! `MemoryStore` implements both within a retention budget of job count and signal bytes.
+//! The database is the coordinator between replicas. A job is a row; a worker claims it only when it
+//! has a free slot (`FOR UPDATE SKIP LOCKED` on PostgreSQL, `BEGIN IMMEDIATE` on SQLite) and owns it
+//! through a [`Lease`] (job id + attempt + instance): every write of a worker is fenced by that lease,
+//! so a stale attempt changes nothing. Instances beat a heartbeat row; the jobs of an instance whose
+//! lease expired are requeued by whichever instance sweeps first, up to `jobs.max_attempts`.
+//! Chunks are insert-only rows per attempt, so a retried attempt never mixes with a dead one's.
 
+mod hub;
 mod memory;
+mod postgres;
 mod record;
+mod rescue;
+mod sql;
+mod sqlite;
 
+pub use hub::{Hub, JobWatch, POLL_INTERVAL};
 pub use memory::MemoryStore;
+pub use postgres::PostgresStore;
 pub use record::{
-    ChunkRead, IdempotencyTag, JobFailure, JobId, JobRecord, JobStatus, SeriesEnd, SeriesPlan, SolverTotals,
-    StoredChunk,
+    AttemptEnd, AttemptRecord, CampaignLink, ChunkRead, DEFAULT_TENANT, IdempotencyTag, JobFailure, JobId, JobRecord,
+    JobStatus, SeriesEnd, SeriesPlan, SolverTotals, StoredChunk,
 };
+pub use sqlite::SqliteStore;
 
-use tokio::sync::watch;
+use chrono::{DateTime, Utc};
+use std::sync::Arc;
+use std::time::Duration;
+use uuid::Uuid;
+
+/// An instance (one running `spall serve`) as the store knows it.
+pub type InstanceId = Uuid;
 
 /// Why a store operation could not be done.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -20,21 +40,111 @@ pub enum StoreError {
     /// No job with this id was ever stored (or its tombstone has been forgotten).
     #[error("no job {0}")]
     NotFound(JobId),
-    /// The job existed but was deleted or evicted to stay within the retention budget.
-    #[error("job {0} was deleted or evicted")]
+    /// The job existed but was deleted or expired by the retention policy.
+    #[error("job {0} was deleted or expired")]
     Gone(JobId),
     /// A job with this id already exists.
     #[error("job {0} already exists")]
     Duplicate(JobId),
+    /// A write under a lease that no longer holds: the job was rescued, cancelled or finished by
+    /// someone else. The attempt that made it must stop.
+    #[error("attempt {attempt} of job {job} no longer owns it; the write was refused")]
+    Fenced {
+        /// The job.
+        job: JobId,
+        /// The stale attempt.
+        attempt: u32,
+    },
+    /// The database could not be reached or refused the operation.
+    #[error("the job store is unavailable: {0}")]
+    Unavailable(String),
+    /// A stored row does not decode (a bug or a foreign write).
+    #[error("a stored row does not decode: {0}")]
+    Corrupt(String),
+}
+
+/// Why a store could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// Another process has the SQLite file open (SQLite serves one process; use PostgreSQL for more).
+    #[error(
+        "{path} is in use by another spall process{holder}; one process serves an SQLite store \
+         (run several replicas on PostgreSQL: store.backend = \"postgres\")"
+    )]
+    Locked {
+        /// The database file.
+        path: String,
+        /// What the lock file says of its holder, e.g. " (pid 4242)".
+        holder: String,
+    },
+    /// The file or its folder cannot be created or opened.
+    #[error("cannot open {path}: {reason}")]
+    Io {
+        /// The path.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// The database refused the connection or a migration.
+    #[error("the {backend} store: {reason}")]
+    Database {
+        /// `sqlite` or `postgres`.
+        backend: &'static str,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// The job data a worker needs to rebuild the work: the job's typed data as JSON, made by
+/// [`JobPayload::encode`] at the storage boundary and decoded by the job's kind.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobPayload(serde_json::Value);
+
+impl JobPayload {
+    /// The stored form of a job's typed data.
+    pub fn encode<T: serde::Serialize>(data: &T) -> Result<Self, StoreError> {
+        serde_json::to_value(data).map(Self).map_err(|e| StoreError::Corrupt(format!("job data: {e}")))
+    }
+
+    /// The typed data back.
+    pub fn decode<T: serde::de::DeserializeOwned>(&self) -> Result<T, StoreError> {
+        serde_json::from_value(self.0.clone()).map_err(|e| StoreError::Corrupt(format!("job data: {e}")))
+    }
+
+    /// The JSON, for a backend to store.
+    pub(crate) fn json(&self) -> &serde_json::Value {
+        &self.0
+    }
+
+    /// From what a backend read.
+    pub(crate) fn from_json(value: serde_json::Value) -> Self {
+        Self(value)
+    }
+}
+
+/// A job to insert: its record (queued, attempt 0) and its data.
+#[derive(Debug, Clone)]
+pub struct NewJobRow {
+    /// The record as the API shows it.
+    pub record: JobRecord,
+    /// What the worker needs.
+    pub payload: JobPayload,
+    /// Lost attempts after which the job fails instead of being requeued.
+    pub max_attempts: u32,
 }
 
 /// What `insert` did.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Inserted {
-    /// The record is new.
+    /// The record is new and committed.
     New,
-    /// A job with the same idempotency key exists; nothing was inserted.
+    /// A job of the same tenant with the same idempotency key exists; nothing was inserted.
     Existing(Box<JobRecord>),
+    /// The shared queue holds `queued` jobs already, at or over the capacity asked for.
+    QueueFull {
+        /// Jobs waiting now.
+        queued: u64,
+    },
 }
 
 /// One page of a newest-first listing.
@@ -57,51 +167,228 @@ pub struct ListQuery {
     pub status: Option<JobStatus>,
 }
 
-/// Storage of job records; every change bumps the job's watch so followers wake up.
-pub trait JobStore: Send + Sync + 'static {
-    /// Stores a new record, unless its idempotency key is taken (then returns the holder).
-    fn insert(&self, record: JobRecord) -> Result<Inserted, StoreError>;
-    /// The current record.
-    fn get(&self, id: JobId) -> Result<JobRecord, StoreError>;
-    /// Applies `change` atomically; it returns whether it changed anything. Returns the record after.
-    fn update(&self, id: JobId, change: &mut dyn FnMut(&mut JobRecord) -> bool) -> Result<JobRecord, StoreError>;
-    /// Newest first, cursor-paginated.
-    fn list(&self, query: &ListQuery) -> Page;
-    /// Deletes the record and its signal; the id answers `Gone` from now on.
-    fn remove(&self, id: JobId) -> Result<(), StoreError>;
-    /// The job created with this idempotency key, if it is still stored.
-    fn find_by_idempotency_key(&self, key: &str) -> Option<JobRecord>;
-    /// How many stored jobs are in each status.
-    fn count_by_status(&self) -> Vec<(JobStatus, usize)>;
-    /// A receiver that changes whenever the job's record or signal changes, and closes when it is removed.
-    fn watch(&self, id: JobId) -> Result<watch::Receiver<u64>, StoreError>;
+/// What `cancel` did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CancelOutcome {
+    /// The job was queued and is now cancelled.
+    Cancelled(JobRecord),
+    /// The job is running; its owner was asked to stop it (it does within about a second).
+    Stopping(JobRecord),
+    /// The job had finished; it is deleted.
+    Deleted,
 }
 
-/// Storage of signals as f32 chunks.
-pub trait ResultStore: Send + Sync + 'static {
-    /// Appends the next chunk of a job's signal.
-    fn append(&self, id: JobId, chunk: StoredChunk) -> Result<(), StoreError>;
-    /// Marks the signal ended; reads past the last chunk return `Ended`.
-    fn close(&self, id: JobId, end: SeriesEnd) -> Result<(), StoreError>;
-    /// Chunk `index` of the job, or why there is none.
-    fn read(&self, id: JobId, index: u64) -> Result<ChunkRead, StoreError>;
-    /// Bytes of signal held now.
-    fn bytes_used(&self) -> u64;
+/// The right of one attempt to write a job: job id + attempt + owning instance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Lease {
+    /// The job.
+    pub job: JobId,
+    /// The attempt (1 for the first).
+    pub attempt: u32,
+    /// The instance running it.
+    pub owner: InstanceId,
+}
+
+/// A job a worker claimed: its lease, its kind and data, and its record.
+#[derive(Debug, Clone)]
+pub struct Claimed {
+    /// The right to write it.
+    pub lease: Lease,
+    /// The record after the claim (status running).
+    pub record: JobRecord,
+    /// The data its kind decodes.
+    pub payload: JobPayload,
+}
+
+/// A running attempt's progress.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProgressUpdate {
+    /// Simulated fraction 0..1.
+    pub fraction: f64,
+    /// Estimated seconds to completion.
+    pub eta_s: Option<f64>,
+}
+
+/// How an attempt ended its job.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Finish {
+    /// `succeeded`, `failed` or `cancelled`.
+    pub status: JobStatus,
+    /// How its signal ended.
+    pub end: SeriesEnd,
+    /// The solver's work.
+    pub solver: SolverTotals,
+    /// Per-channel indicators (succeeded).
+    pub summary: Option<serde_json::Value>,
+    /// Why it failed.
+    pub error: Option<JobFailure>,
+}
+
+/// One instance of the service, as registered in the store.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Instance {
+    /// A fresh id per process life.
+    pub id: InstanceId,
+    /// A stable name (`store.instance_name`, default host:port): a restarted process finds its previous
+    /// life's jobs by it and rescues them at once.
+    pub name: String,
+    /// Worker slots it runs.
+    pub slots: u32,
+}
+
+/// What a heartbeat found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Beat {
+    /// The instance's row was refreshed.
+    Alive,
+    /// The instance's row is gone: another instance declared it dead and rescued its jobs.
+    Forgotten,
+}
+
+/// What a rescue sweep did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RescueReport {
+    /// Jobs of dead instances put back in the queue.
+    pub requeued: Vec<JobId>,
+    /// Jobs that had used all their attempts, now failed.
+    pub failed: Vec<JobId>,
+    /// Jobs of dead instances whose cancellation was asked for, now cancelled.
+    pub cancelled: Vec<JobId>,
+    /// Dead instances removed.
+    pub instances_removed: u64,
+}
+
+impl RescueReport {
+    /// True when the sweep changed nothing.
+    pub fn is_empty(&self) -> bool {
+        self.requeued.is_empty() && self.failed.is_empty() && self.cancelled.is_empty() && self.instances_removed == 0
+    }
+}
+
+/// The retention policy: finished jobs beyond any of these bounds are deleted, oldest first.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Retention {
+    /// Jobs kept at most (finished ones are deleted first; active ones never).
+    pub max_jobs: u64,
+    /// Bytes of signal kept at most.
+    pub max_bytes: u64,
+    /// Finished jobs older than this are deleted.
+    pub max_age: Option<Duration>,
+    /// Jobs deleted per transaction.
+    pub batch: u32,
+}
+
+/// What the store holds, for `/metrics`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StoreStats {
+    /// Jobs by status.
+    pub jobs_by_status: Vec<(JobStatus, u64)>,
+    /// Chunk rows held.
+    pub chunk_rows: u64,
+    /// Bytes of signal held (f32 samples).
+    pub signal_bytes: u64,
+    /// Tombstones of deleted jobs remembered (so their ids answer 410).
+    pub tombstones: u64,
+    /// Instances registered.
+    pub instances: u64,
+}
+
+/// Tombstones remembered at most (16-byte ids; the oldest is forgotten first).
+pub const MAX_TOMBSTONES: u64 = 100_000;
+
+/// Storage of jobs, their signals and the instances that run them. Every method commits before it
+/// returns; every change to a job wakes its followers through [`Store::hub`].
+#[async_trait::async_trait]
+pub trait Store: Send + Sync + 'static {
+    /// Which backend this is: `memory`, `sqlite` or `postgres`.
+    fn backend(&self) -> &'static str;
+
+    /// The notification hub of this process: job changes, new jobs, cancellations.
+    fn hub(&self) -> &Arc<Hub>;
+
+    /// Commits a new job unless its tenant's idempotency key is taken (then returns the holder) or the
+    /// shared queue already holds `queue_capacity` jobs.
+    async fn insert(&self, job: NewJobRow, queue_capacity: u64) -> Result<Inserted, StoreError>;
+
+    /// The current record.
+    async fn get(&self, id: JobId) -> Result<JobRecord, StoreError>;
+
+    /// Newest first, cursor-paginated.
+    async fn list(&self, query: &ListQuery) -> Result<Page, StoreError>;
+
+    /// The job a tenant created with this idempotency key, if it is still stored.
+    async fn find_by_idempotency_key(&self, tenant: &str, key: &str) -> Result<Option<JobRecord>, StoreError>;
+
+    /// Cancels a queued job, asks a running one's owner to stop it, or deletes a finished one.
+    async fn cancel(&self, id: JobId) -> Result<CancelOutcome, StoreError>;
+
+    /// Deletes a job whatever its status (a running one's owner is fenced out); its id answers `Gone`.
+    async fn delete(&self, id: JobId) -> Result<(), StoreError>;
+
+    /// Chunk `index` of the job's current attempt, or why there is none.
+    async fn read_chunk(&self, id: JobId, index: u64) -> Result<ChunkRead, StoreError>;
+
+    /// Chunks the job's current attempt has stored.
+    async fn chunk_count(&self, id: JobId) -> Result<u64, StoreError>;
+
+    /// Jobs waiting in the shared queue.
+    async fn queued_count(&self) -> Result<u64, StoreError>;
+
+    /// Rows and bytes held.
+    async fn stats(&self) -> Result<StoreStats, StoreError>;
+
+    /// Registers this instance and rescues its previous life's jobs at once (same name; on a
+    /// single-process backend, every other instance's).
+    async fn register(&self, me: &Instance) -> Result<RescueReport, StoreError>;
+
+    /// Refreshes this instance's heartbeat.
+    async fn heartbeat(&self, me: InstanceId) -> Result<Beat, StoreError>;
+
+    /// Removes this instance at a clean shutdown (its jobs were finished or released).
+    async fn deregister(&self, me: InstanceId) -> Result<(), StoreError>;
+
+    /// Requeues (or fails, past their attempts) the running jobs of instances that did not beat
+    /// within `lease`, and removes those instances.
+    async fn rescue(&self, lease: Duration) -> Result<RescueReport, StoreError>;
+
+    /// Takes the oldest queued job of one of `kinds` for `me`: status running, attempt + 1.
+    async fn claim(&self, me: InstanceId, kinds: &[&str]) -> Result<Option<Claimed>, StoreError>;
+
+    /// Jobs `me` runs whose cancellation was asked for (by any replica).
+    async fn cancel_requests(&self, me: InstanceId) -> Result<Vec<JobId>, StoreError>;
+
+    /// Appends chunks and records progress under `lease`, in one transaction; `Fenced` when the lease
+    /// no longer holds (nothing is written then).
+    async fn write(
+        &self,
+        lease: &Lease,
+        chunks: &[StoredChunk],
+        progress: Option<ProgressUpdate>,
+    ) -> Result<(), StoreError>;
+
+    /// Ends the job under `lease`; `Fenced` when the lease no longer holds.
+    async fn finish(&self, lease: &Lease, finish: Finish) -> Result<JobRecord, StoreError>;
+
+    /// Gives the job back to the queue (shutdown before it finished): it runs again from its start.
+    async fn release(&self, lease: &Lease, why: AttemptEnd) -> Result<(), StoreError>;
+
+    /// Deletes finished jobs beyond the retention policy, oldest first, in batches; returns how many.
+    async fn expire(&self, retention: &Retention) -> Result<u64, StoreError>;
 }
 
 /// One channel of a job's signal as stored so far, widened to f64, in order; `samples` sizes the buffer.
 ///
 /// For whole-signal computations (indicators, spectra): the caller bounds `samples` (the store's
 /// byte budget bounds what exists), and reads one channel at a time.
-pub fn read_channel<S: ResultStore + ?Sized>(
-    store: &S,
+pub async fn read_channel(
+    store: &dyn Store,
     id: JobId,
     channel: usize,
     samples: usize,
 ) -> Result<Vec<f64>, StoreError> {
     let mut out = Vec::with_capacity(samples);
     let mut index = 0u64;
-    while let ChunkRead::Chunk(chunk) = store.read(id, index)? {
+    while let ChunkRead::Chunk(chunk) = store.read_chunk(id, index).await? {
         if let Some(column) = chunk.samples.get(channel) {
             out.extend(column.iter().map(|&v| f64::from(v)));
         }
@@ -110,6 +397,8 @@ pub fn read_channel<S: ResultStore + ?Sized>(
     Ok(out)
 }
 
-/// Both stores in one object, as the service uses them.
-pub trait Store: JobStore + ResultStore {}
-impl<T: JobStore + ResultStore> Store for T {}
+/// Now, to the microsecond (the resolution both SQL backends keep).
+pub(crate) fn now_micros() -> DateTime<Utc> {
+    let now = Utc::now();
+    DateTime::from_timestamp_micros(now.timestamp_micros()).unwrap_or(now)
+}

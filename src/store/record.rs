@@ -88,6 +88,14 @@ pub enum JobFailure {
         /// What was refused and the limit.
         message: String,
     },
+    /// Every attempt the job was allowed ended without finishing it (its instances were lost).
+    #[error("{message}")]
+    AttemptsExhausted {
+        /// What happened.
+        message: String,
+        /// Attempts made (`jobs.max_attempts`).
+        attempts: u32,
+    },
     /// A bug: the worker panicked or an invariant broke. The detail is logged, not shown.
     #[error("internal error")]
     Internal,
@@ -129,8 +137,59 @@ impl SeriesPlan {
 pub struct IdempotencyTag {
     /// The client's `Idempotency-Key`.
     pub key: String,
-    /// Hash of the canonical request body.
-    pub body_hash: u64,
+    /// SHA-256 of the canonical request body, as 64 lowercase hex digits.
+    pub body_sha256: String,
+}
+
+impl IdempotencyTag {
+    /// The tag of `key` for a request whose canonical form is `canonical`.
+    pub fn new(key: impl Into<String>, canonical: &[u8]) -> Self {
+        use sha2::Digest;
+        let digest = sha2::Sha256::digest(canonical);
+        let body_sha256 = digest.iter().fold(String::with_capacity(64), |mut hex, byte| {
+            use std::fmt::Write;
+            let _ = write!(hex, "{byte:02x}");
+            hex
+        });
+        Self { key: key.into(), body_sha256 }
+    }
+}
+
+/// Why an attempt ended without finishing its job, so that the job ran again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AttemptEnd {
+    /// The instance running it stopped beating past its lease (crash, kill, network partition).
+    InstanceLost,
+    /// The instance shut down before the attempt finished and gave the job back to the queue.
+    ReleasedAtShutdown,
+}
+
+/// An earlier attempt of a job that did not finish it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct AttemptRecord {
+    /// 1 for the first attempt.
+    pub attempt: u32,
+    /// The instance that ran it (its configured name).
+    pub instance: String,
+    /// When that instance claimed the job.
+    pub started_at: Option<DateTime<Utc>>,
+    /// When the attempt was found dead or given back.
+    pub ended_at: DateTime<Utc>,
+    /// Why it ended.
+    pub ended: AttemptEnd,
+}
+
+/// Who owns a job: every job belongs to one tenant (`default` without access control).
+pub const DEFAULT_TENANT: &str = "default";
+
+/// A record's place in a campaign.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CampaignLink {
+    /// The campaign.
+    pub id: Uuid,
+    /// The record's index in the campaign (0-based).
+    pub index: u32,
 }
 
 /// Everything known about a job except its signal.
@@ -138,6 +197,12 @@ pub struct IdempotencyTag {
 pub struct JobRecord {
     /// The id.
     pub id: JobId,
+    /// What kind of job (the worker that runs it), e.g. `simulation`.
+    pub kind: String,
+    /// The tenant it belongs to.
+    pub tenant: String,
+    /// The campaign it is a record of, if any.
+    pub campaign: Option<CampaignLink>,
     /// Current status.
     pub status: JobStatus,
     /// When the job was accepted.
@@ -152,6 +217,10 @@ pub struct JobRecord {
     pub eta_s: Option<f64>,
     /// A DELETE asked a running job to stop.
     pub cancel_requested: bool,
+    /// Attempts begun so far: 0 while first queued, 1 once a worker took it.
+    pub attempt: u32,
+    /// Earlier attempts that did not finish the job (empty unless it was rescued).
+    pub previous_attempts: Vec<AttemptRecord>,
     /// The normalized request (every default filled in).
     pub request: serde_json::Value,
     /// The bearing's characteristic frequencies at the request's speed.
@@ -168,6 +237,35 @@ pub struct JobRecord {
     pub solver: SolverTotals,
     /// The idempotency key it was created with.
     pub idempotency: Option<IdempotencyTag>,
+}
+
+impl JobRecord {
+    /// A new job of `kind` streaming `plan`: queued, attempt 0, of the default tenant, showing nothing else yet.
+    pub fn queued(kind: &str, plan: SeriesPlan) -> Self {
+        Self {
+            id: JobId::now_v7(),
+            kind: kind.to_string(),
+            tenant: DEFAULT_TENANT.to_string(),
+            campaign: None,
+            status: JobStatus::Queued,
+            created_at: super::now_micros(),
+            started_at: None,
+            finished_at: None,
+            progress: 0.0,
+            eta_s: None,
+            cancel_requested: false,
+            attempt: 0,
+            previous_attempts: Vec::new(),
+            request: serde_json::Value::Null,
+            fault_frequencies: serde_json::Value::Null,
+            plan,
+            run: serde_json::Value::Null,
+            summary: None,
+            error: None,
+            solver: SolverTotals::default(),
+            idempotency: None,
+        }
+    }
 }
 
 /// One chunk of signal: consecutive samples of every channel, as f32.
@@ -199,7 +297,8 @@ impl StoredChunk {
 }
 
 /// How a signal ended.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "end", rename_all = "snake_case")]
 pub enum SeriesEnd {
     /// Every planned sample was produced.
     Complete {
@@ -229,4 +328,22 @@ pub enum ChunkRead {
     Pending,
     /// No chunk n: the signal ended before it.
     Ended(SeriesEnd),
+}
+
+/// The failure of a job whose every allowed attempt was lost, naming each attempt and how it ended.
+pub(crate) fn attempts_exhausted(attempts: u32, history: &[AttemptRecord]) -> JobFailure {
+    let ends: Vec<String> = history
+        .iter()
+        .map(|a| {
+            let how = match a.ended {
+                AttemptEnd::InstanceLost => "its instance was lost",
+                AttemptEnd::ReleasedAtShutdown => "released at shutdown",
+            };
+            format!("attempt {} on {}: {how}", a.attempt, a.instance)
+        })
+        .collect();
+    JobFailure::AttemptsExhausted {
+        message: format!("the job was given up after {attempts} attempts ({})", ends.join("; ")),
+        attempts,
+    }
 }

@@ -1,10 +1,13 @@
 //! Shared helpers of the HTTP tests: a real server on an ephemeral port, synthetic work, stream readers.
 #![allow(dead_code)]
 
+pub mod binary;
+pub mod stores;
+
 use futures_util::StreamExt;
-use spall::config::Config;
-use spall::http::{AppState, WorkFactory, serve};
-use spall::jobs::{RunContext, RunError, RunOutcome, Work};
+use spall::config::{Config, StoreBackend};
+use spall::http::{AppState, serve};
+use spall::jobs::{RunContext, RunError, RunOutcome, Work, WorkFactory};
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -33,18 +36,20 @@ impl TestServer {
     }
 }
 
-/// The embedded defaults with a small store, suitable for tests.
+/// The embedded defaults on the memory store, suitable for tests (the durable stores have their own).
 pub fn test_config() -> Config {
     let mut c = Config::embedded_default();
     c.server.bind = "127.0.0.1:0".parse().unwrap();
     c.server.shutdown_grace_s = 5.0;
+    c.store.backend = StoreBackend::Memory;
     c
 }
 
+/// A server on `config`'s store running simulations with `work`.
 pub async fn start(config: Config, work: WorkFactory) -> TestServer {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
-    let state = AppState::new(config, work);
+    let state = spall::cli::serve::start(config, work, addr.port()).await.expect("the service starts");
     let (tx, rx) = oneshot::channel::<()>();
     let task = tokio::spawn(serve(listener, state.clone(), async move {
         let _ = rx.await;
@@ -52,15 +57,14 @@ pub async fn start(config: Config, work: WorkFactory) -> TestServer {
     TestServer { addr, state, stop: Some(tx), task, client: reqwest::Client::new() }
 }
 
-/// The real work: `sim::run` with the physics, chunked as `config` says.
-pub fn real_work(config: &Config) -> WorkFactory {
-    spall::jobs::simulation::work_factory(config.jobs.chunk_samples)
+/// The real work: `sim::run` with the physics, chunked as each job says.
+pub fn real_work() -> WorkFactory {
+    spall::jobs::simulation::real_work()
 }
 
 /// A server running real simulations.
 pub async fn start_real(config: Config) -> TestServer {
-    let work = real_work(&config);
-    start(config, work).await
+    start(config, real_work()).await
 }
 
 /// GETs a path and parses its JSON body.
@@ -94,7 +98,7 @@ pub fn ndjson_columns(lines: &[String]) -> (serde_json::Value, Vec<Vec<f32>>, se
 /// Work that emits `chunks` chunks of `chunk_len` samples of a 100 Hz sine per channel (channel k has
 /// amplitude k + 1), checking the cancel flag before each, and pausing while `gate` is closed after the first.
 pub fn sine_work(chunk_len: usize, gate: Option<Arc<AtomicBool>>) -> WorkFactory {
-    Arc::new(move |sim: &spall::sim::Simulation| -> Work {
+    Arc::new(move |sim: &spall::sim::Simulation, _chunk_samples: usize| -> Work {
         let channels = sim.config.output.channels.len();
         let fs = sim.config.output.sample_rate_hz;
         let total = sim.config.timing.output_samples as usize;

@@ -76,7 +76,7 @@ pub async fn get_spectrum(
     Params(params): Params<SpectrumParams>,
 ) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
-    let record = app.store().get(id)?;
+    let record = app.store().get(id).await?;
     let request = validate(&params, &record)?;
     if record.status != JobStatus::Succeeded {
         return Err(ApiError::JobConflict {
@@ -95,13 +95,9 @@ pub async fn get_spectrum(
     let store = app.store().clone();
     let channel = request.channel_index;
     let samples = usize::try_from(record.plan.total_samples).unwrap_or(0);
-    let outcome = app
-        .analyses()
-        .run(move |planner| -> Result<Result<Analysis, SignalError>, ApiError> {
-            let x = read_channel(&*store, id, channel, samples)?;
-            Ok(analyze(&x, fs, &geometry, rpm, &options, planner))
-        })
-        .await??;
+    let load = async move { Ok(read_channel(&*store, id, channel, samples).await?) };
+    let outcome =
+        app.analyses().run_on(load, move |x, planner| analyze(&x, fs, &geometry, rpm, &options, planner)).await?;
     let mut analysis = outcome.map_err(|e| ApiError::from_signal(&e, spectrum_pointer(&e)))?;
     let band = &analysis.envelope_band;
     match origin {

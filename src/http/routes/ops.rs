@@ -34,7 +34,7 @@ pub async fn readyz(axum::extract::State(app): State<AppState>) -> Result<Json<H
 #[utoipa::path(get, path = "/metrics", tag = "operations",
     responses((status = 200, description = "Prometheus text format 0.0.4", body = String, content_type = "text/plain")))]
 pub async fn metrics(State(app): State<AppState>) -> Response {
-    let mut response = app.http_metrics().render(app.queue()).into_response();
+    let mut response = app.http_metrics().render(&app).await.into_response();
     response
         .headers_mut()
         .insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"));

@@ -9,9 +9,9 @@ use crate::http::series::{
 };
 use crate::http::state::AppState;
 use crate::http::views::{SimulationList, SimulationStatus};
-use crate::jobs::{CancelOutcome, NewJob, Submitted};
+use crate::jobs::{CancelOutcome, NewJob, SimulationJob, Submitted};
 use crate::sim::{SimulationRequest, normalize};
-use crate::store::{ChunkRead, IdempotencyTag, JobStatus, ListQuery, SeriesEnd, SeriesPlan};
+use crate::store::{ChunkRead, DEFAULT_TENANT, IdempotencyTag, JobStatus, ListQuery, SeriesEnd, SeriesPlan};
 use crate::validation::FieldError;
 use axum::Json;
 use axum::extract::{Path, State};
@@ -19,7 +19,6 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::sse::{KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
-use std::hash::{Hash, Hasher};
 use std::time::Duration;
 use utoipa::IntoParams;
 
@@ -40,10 +39,8 @@ fn idempotency_tag(headers: &HeaderMap, request: &SimulationRequest) -> Result<O
         )));
     }
     // The parsed request, re-serialized, so formatting and key order do not make two bodies differ.
-    let canonical = serde_json::to_string(request).map_err(|e| ApiError::Internal(e.to_string()))?;
-    let mut hasher = std::hash::DefaultHasher::new();
-    canonical.hash(&mut hasher);
-    Ok(Some(IdempotencyTag { key: key.to_string(), body_hash: hasher.finish() }))
+    let canonical = serde_json::to_vec(request).map_err(|e| ApiError::Internal(e.to_string()))?;
+    Ok(Some(IdempotencyTag::new(key, &canonical)))
 }
 
 fn accepted(record: &crate::store::JobRecord, replayed: bool) -> Response {
@@ -116,9 +113,11 @@ pub async fn create_simulation(
         plan,
         run: serde_json::to_value(&simulation.plan).map_err(internal)?,
         idempotency: tag,
+        tenant: DEFAULT_TENANT.to_string(),
+        campaign: None,
+        data: SimulationJob { request: simulation.request, chunk_samples: app.config().jobs.chunk_samples },
     };
-    let work = app.work_for(&simulation);
-    match app.queue().submit(job, work).map_err(|e| ApiError::from_submit(e, retry_after_s))? {
+    match app.queue().submit(job).await.map_err(|e| ApiError::from_submit(e, retry_after_s))? {
         Submitted::Created(record) => Ok(accepted(&record, false)),
         Submitted::Existing(record) => Ok(accepted(&record, true)),
     }
@@ -173,7 +172,7 @@ pub async fn list_simulations(
             }])
         })?),
     };
-    let page = app.store().list(&ListQuery { limit, cursor, status: params.status });
+    let page = app.store().list(&ListQuery { limit, cursor, status: params.status }).await?;
     Ok(Json(SimulationList {
         items: page.records.iter().map(SimulationStatus::of).collect(),
         next_cursor: page.next_cursor,
@@ -196,7 +195,7 @@ pub async fn get_simulation(
     Path(id): Path<String>,
 ) -> Result<Json<SimulationStatus>, ApiError> {
     let id = parse_job_id(&id)?;
-    Ok(Json(SimulationStatus::of(&app.store().get(id)?)))
+    Ok(Json(SimulationStatus::of(&app.store().get(id).await?)))
 }
 
 /// Cancels a queued or running simulation, or deletes a finished one.
@@ -214,7 +213,7 @@ pub async fn get_simulation(
 )]
 pub async fn delete_simulation(State(app): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
-    Ok(match app.queue().cancel(id)? {
+    Ok(match app.queue().cancel(id).await? {
         CancelOutcome::Cancelled(r) => (StatusCode::OK, Json(SimulationStatus::of(&r))).into_response(),
         CancelOutcome::Stopping(r) => (StatusCode::ACCEPTED, Json(SimulationStatus::of(&r))).into_response(),
         CancelOutcome::Deleted => {
@@ -271,7 +270,7 @@ pub async fn get_series(
     Params(params): Params<SeriesParams>,
 ) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
-    let record = app.store().get(id)?;
+    let record = app.store().get(id).await?;
     let format = params.format.unwrap_or_default();
     let selection = Selection::of(&record, params.channels.as_deref(), params.start_s, params.end_s)?;
     let store = app.store().clone();
@@ -291,13 +290,13 @@ pub async fn get_series(
             } else {
                 Box::new(CsvEncoder::new(selection.clone()))
             };
-            tokio::spawn(follow(store, id, selection, encoder, tx));
+            tokio::spawn(follow(store, id, selection, encoder, tx, app.closing()));
         }
         SeriesFormat::Json => {
             tokio::spawn(write_json_document(store, id, selection, record.status.as_str(), tx));
         }
         SeriesFormat::Wav => {
-            let produced = match app.store().read(id, u64::MAX)? {
+            let produced = match app.store().read_chunk(id, u64::MAX).await? {
                 ChunkRead::Ended(
                     SeriesEnd::Complete { samples }
                     | SeriesEnd::Cancelled { samples }
@@ -320,7 +319,7 @@ pub async fn get_series(
                     message: "the selection is larger than a WAV file can hold (4 GiB); narrow start_s/end_s".into(),
                 }])
             })?;
-            tokio::spawn(follow(store, id, selection, Box::new(encoder), tx));
+            tokio::spawn(follow(store, id, selection, Box::new(encoder), tx, app.closing()));
         }
     }
     let mut response = Response::new(body);
@@ -366,7 +365,7 @@ pub async fn get_events(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
-    app.store().get(id)?;
+    app.store().get(id).await?;
     let bad_id = |message: String| ApiError::InvalidParameter(FieldError { pointer: "/Last-Event-ID".into(), message });
     let last = match headers.get("last-event-id") {
         None => 0,
@@ -377,7 +376,7 @@ pub async fn get_events(
             .ok_or_else(|| bad_id("Last-Event-ID must be an event id this stream sent (an integer)".into()))?,
     };
     // Ids only grow while the job runs, so a bound read now holds for the whole stream.
-    let possible = last_possible_event_id(app.store().as_ref(), id)?;
+    let possible = last_possible_event_id(app.store().as_ref(), id).await?;
     if last > possible {
         return Err(bad_id(format!(
             "Last-Event-ID must be an event id this stream sent: {last} is beyond the last one it can have sent \
@@ -385,7 +384,7 @@ pub async fn get_events(
         )));
     }
     let (tx, rx) = tokio::sync::mpsc::channel(16);
-    tokio::spawn(follow_events(app.store().clone(), id, last, tx));
+    tokio::spawn(follow_events(app.store().clone(), id, last, tx, app.closing()));
     let keepalive = Duration::from_secs_f64(app.config().server.sse_keepalive_s);
     let stream = tokio_stream::wrappers::ReceiverStream::new(rx);
     Ok(Sse::new(stream).keep_alive(KeepAlive::new().interval(keepalive)).into_response())

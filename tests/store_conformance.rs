@@ -1,0 +1,463 @@
+//! One conformance suite for the three store backends: every test runs against memory, SQLite and
+//! PostgreSQL (the last when `SPALL_TEST_DATABASE_URL` is set; `.ci/run` sets it and requires it).
+//! What it pins: records round-trip exactly; idempotency keys per tenant; the shared queue capacity;
+//! claims FIFO by kind, each job to one claimer; chunks per attempt, in order; every worker write fenced
+//! by its lease; rescue of silent instances up to `max_attempts`; release at shutdown; cancellation;
+//! retention by count, bytes and age with tombstones; notifications across replicas.
+
+mod common;
+
+use common::stores::{Backend, TestStore, fresh};
+use spall::store::{
+    AttemptEnd, Beat, CancelOutcome, ChunkRead, Finish, IdempotencyTag, Inserted, Instance, JobFailure, JobId,
+    JobPayload, JobRecord, JobStatus, Lease, ListQuery, NewJobRow, ProgressUpdate, Retention, SeriesEnd, SeriesPlan,
+    SolverTotals, Store, StoreError, StoredChunk,
+};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Runs `$test(TestStore)` once per backend, as three tests.
+macro_rules! conformance {
+    ($($test:ident),* $(,)?) => {
+        mod memory { $( #[tokio::test] async fn $test() { super::run(super::Backend::Memory, stringify!($test), super::$test).await } )* }
+        mod sqlite { $( #[tokio::test] async fn $test() { super::run(super::Backend::Sqlite, stringify!($test), super::$test).await } )* }
+        mod postgres { $( #[tokio::test(flavor = "multi_thread", worker_threads = 2)] async fn $test() { super::run(super::Backend::Postgres, stringify!($test), super::$test).await } )* }
+    };
+}
+
+async fn run<F, Fut>(backend: Backend, name: &str, test: F)
+where
+    F: FnOnce(TestStore) -> Fut,
+    Fut: std::future::Future<Output = TestStore>,
+{
+    let Some(store) = fresh(backend, name).await else { return };
+    test(store).await.cleanup().await;
+}
+
+conformance!(
+    a_record_round_trips_exactly_and_lists_newest_first,
+    idempotency_keys_belong_to_a_tenant,
+    the_queue_capacity_is_shared,
+    claims_are_fifo_by_kind_and_take_each_job_once,
+    chunks_are_stored_in_order_and_the_end_closes_the_signal,
+    a_stale_attempts_writes_are_refused_and_change_nothing,
+    a_job_fails_once_its_attempts_are_lost_naming_them,
+    a_restarted_instance_rescues_its_previous_lifes_jobs_at_once,
+    a_released_job_runs_again_and_its_history_says_why,
+    cancellation_of_queued_running_and_finished_jobs,
+    retention_deletes_the_oldest_finished_jobs_first_and_leaves_tombstones,
+    concurrent_claimers_take_each_job_exactly_once,
+);
+
+fn plan(samples: u64) -> SeriesPlan {
+    SeriesPlan {
+        channels: vec!["accel_x".into(), "accel_y".into()],
+        units: vec!["m/s^2".into(), "m/s^2".into()],
+        sample_rate_hz: 25600.0,
+        total_samples: samples,
+    }
+}
+
+fn record(kind: &str) -> JobRecord {
+    JobRecord {
+        request: serde_json::json!({"operating": {"shaft_speed_rpm": 2100.000000001, "radial_load_n": 12000},
+            "output": {"duration_s": 0.1}, "z": [1e-300, -0.0, 0.1234567890123]}),
+        fault_frequencies: serde_json::json!({"bpfo_hz": 107.9085, "bpfi_hz": 172.0915}),
+        run: serde_json::json!({"time_step_s": 9.765625e-7}),
+        ..JobRecord::queued(kind, plan(1000))
+    }
+}
+
+async fn insert(store: &dyn Store, record: &JobRecord, max_attempts: u32) {
+    let row = NewJobRow { record: record.clone(), payload: JobPayload::encode(&"data").unwrap(), max_attempts };
+    assert_eq!(store.insert(row, 1000).await.unwrap(), Inserted::New);
+}
+
+async fn instance(store: &dyn Store, name: &str) -> Instance {
+    let me = Instance { id: uuid::Uuid::now_v7(), name: name.into(), slots: 2 };
+    store.register(&me).await.unwrap();
+    me
+}
+
+fn chunk(index: u64, n: usize, value: f32) -> StoredChunk {
+    StoredChunk { index, start_sample: index * n as u64, samples: vec![vec![value; n], vec![-value; n]] }
+}
+
+fn finish_ok(samples: u64) -> Finish {
+    Finish {
+        status: JobStatus::Succeeded,
+        end: SeriesEnd::Complete { samples },
+        solver: SolverTotals { steps: 40 * samples, newton_iterations: 80 * samples, max_iterations_per_step: 3 },
+        summary: Some(serde_json::json!({"accel_y": {"rms": 1.25}})),
+        error: None,
+    }
+}
+
+/// Makes every registered instance silent past a zero lease and rescues their jobs.
+async fn lose_everyone(store: &dyn Store) -> spall::store::RescueReport {
+    tokio::time::sleep(Duration::from_millis(5)).await;
+    store.rescue(Duration::ZERO).await.unwrap()
+}
+
+async fn a_record_round_trips_exactly_and_lists_newest_first(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let mut records = Vec::new();
+    for i in 0..5 {
+        let mut r = record("simulation");
+        r.idempotency = (i == 2).then(|| IdempotencyTag::new("key-2", b"{\"a\":1}"));
+        insert(s, &r, 3).await;
+        records.push(r);
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    for r in &records {
+        assert_eq!(&s.get(r.id).await.unwrap(), r, "{:?} round-trips exactly", t.backend);
+    }
+    let first = s.list(&ListQuery { limit: 2, cursor: None, status: None }).await.unwrap();
+    assert_eq!(first.records.iter().map(|r| r.id).collect::<Vec<_>>(), vec![records[4].id, records[3].id]);
+    assert_eq!(first.next_cursor, Some(records[3].id));
+    let second = s.list(&ListQuery { limit: 2, cursor: first.next_cursor, status: None }).await.unwrap();
+    assert_eq!(second.records.iter().map(|r| r.id).collect::<Vec<_>>(), vec![records[2].id, records[1].id]);
+    let last = s.list(&ListQuery { limit: 2, cursor: second.next_cursor, status: None }).await.unwrap();
+    assert_eq!((last.records.len(), last.next_cursor), (1, None));
+    let none = s.list(&ListQuery { limit: 9, cursor: None, status: Some(JobStatus::Running) }).await.unwrap();
+    assert!(none.records.is_empty());
+    let unknown = JobId::now_v7();
+    assert_eq!(s.get(unknown).await.unwrap_err(), StoreError::NotFound(unknown));
+    let stats = s.stats().await.unwrap();
+    assert_eq!(stats.jobs_by_status.iter().find(|(st, _)| *st == JobStatus::Queued).unwrap().1, 5);
+    t
+}
+
+async fn idempotency_keys_belong_to_a_tenant(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let mut a = record("simulation");
+    a.idempotency = Some(IdempotencyTag::new("nightly", b"body"));
+    insert(s, &a, 3).await;
+    let mut again = record("simulation");
+    again.idempotency = a.idempotency.clone();
+    let row = NewJobRow { record: again.clone(), payload: JobPayload::encode(&1).unwrap(), max_attempts: 3 };
+    match s.insert(row, 1000).await.unwrap() {
+        Inserted::Existing(held) => assert_eq!(held.id, a.id),
+        other => panic!("{other:?}"),
+    }
+    let mut other_tenant = again.clone();
+    other_tenant.id = JobId::now_v7();
+    other_tenant.tenant = "acme".into();
+    insert(s, &other_tenant, 3).await;
+    assert_eq!(s.find_by_idempotency_key("default", "nightly").await.unwrap().unwrap().id, a.id);
+    assert_eq!(s.find_by_idempotency_key("acme", "nightly").await.unwrap().unwrap().id, other_tenant.id);
+    assert!(s.find_by_idempotency_key("nobody", "nightly").await.unwrap().is_none());
+    assert_eq!(a.idempotency.as_ref().unwrap().body_sha256.len(), 64, "SHA-256 in hex");
+    t
+}
+
+async fn the_queue_capacity_is_shared(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    for _ in 0..2 {
+        let row = NewJobRow { record: record("simulation"), payload: JobPayload::encode(&0).unwrap(), max_attempts: 3 };
+        assert_eq!(s.insert(row, 2).await.unwrap(), Inserted::New);
+    }
+    let row = NewJobRow { record: record("simulation"), payload: JobPayload::encode(&0).unwrap(), max_attempts: 3 };
+    assert_eq!(s.insert(row, 2).await.unwrap(), Inserted::QueueFull { queued: 2 });
+    assert_eq!(s.queued_count().await.unwrap(), 2);
+    // A claimed job no longer waits: its place is free.
+    let me = instance(s, "a").await;
+    s.claim(me.id, &["simulation"]).await.unwrap().unwrap();
+    let row = NewJobRow { record: record("simulation"), payload: JobPayload::encode(&0).unwrap(), max_attempts: 3 };
+    assert_eq!(s.insert(row, 2).await.unwrap(), Inserted::New);
+    t
+}
+
+async fn claims_are_fifo_by_kind_and_take_each_job_once(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let (a, b, c) = (record("x"), record("y"), record("x"));
+    for r in [&a, &b, &c] {
+        insert(s, r, 3).await;
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    let me = instance(s, "worker").await;
+    let first = s.claim(me.id, &["x"]).await.unwrap().unwrap();
+    assert_eq!(first.lease, Lease { job: a.id, attempt: 1, owner: me.id });
+    assert_eq!((first.record.status, first.record.attempt), (JobStatus::Running, 1));
+    assert!(first.record.started_at.is_some());
+    assert_eq!(first.payload.decode::<String>().unwrap(), "data");
+    assert_eq!(s.claim(me.id, &["x"]).await.unwrap().unwrap().lease.job, c.id);
+    assert!(s.claim(me.id, &["x"]).await.unwrap().is_none(), "each job is claimed once");
+    assert_eq!(s.claim(me.id, &["x", "y"]).await.unwrap().unwrap().lease.job, b.id);
+    assert_eq!(s.get(a.id).await.unwrap().status, JobStatus::Running);
+    t
+}
+
+async fn chunks_are_stored_in_order_and_the_end_closes_the_signal(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let r = record("simulation");
+    insert(s, &r, 3).await;
+    let me = instance(s, "w").await;
+    let lease = s.claim(me.id, &["simulation"]).await.unwrap().unwrap().lease;
+    assert!(matches!(s.read_chunk(r.id, 0).await.unwrap(), ChunkRead::Pending));
+    let progress = ProgressUpdate { fraction: 0.5, eta_s: Some(1.5) };
+    s.write(&lease, &[chunk(0, 300, 1.5), chunk(1, 300, 2.5)], Some(progress)).await.unwrap();
+    s.write(&lease, &[chunk(2, 400, f32::MIN_POSITIVE)], None).await.unwrap();
+    let out_of_order = s.write(&lease, &[chunk(7, 10, 0.0)], None).await;
+    assert!(matches!(out_of_order, Err(StoreError::Corrupt(_))), "{out_of_order:?}");
+    assert_eq!(s.chunk_count(r.id).await.unwrap(), 3);
+    let ChunkRead::Chunk(c) = s.read_chunk(r.id, 1).await.unwrap() else { panic!("chunk 1") };
+    assert_eq!((c.index, c.start_sample, c.len()), (1, 300, 300));
+    assert_eq!((c.samples[0][0], c.samples[1][299]), (2.5, -2.5));
+    let ChunkRead::Chunk(c) = s.read_chunk(r.id, 2).await.unwrap() else { panic!("chunk 2") };
+    assert_eq!(c.samples[0][0].to_bits(), f32::MIN_POSITIVE.to_bits());
+    assert!(matches!(s.read_chunk(r.id, 3).await.unwrap(), ChunkRead::Pending));
+    let running = s.get(r.id).await.unwrap();
+    assert_eq!((running.progress, running.eta_s), (0.5, Some(1.5)));
+    let done = s.finish(&lease, finish_ok(1000)).await.unwrap();
+    assert_eq!((done.status, done.progress, done.eta_s), (JobStatus::Succeeded, 1.0, None));
+    assert_eq!(done.solver.max_iterations_per_step, 3);
+    assert_eq!(done.summary, Some(serde_json::json!({"accel_y": {"rms": 1.25}})));
+    assert!(matches!(s.read_chunk(r.id, 3).await.unwrap(), ChunkRead::Ended(SeriesEnd::Complete { samples: 1000 })));
+    assert_eq!(s.get(r.id).await.unwrap(), done);
+    let stats = s.stats().await.unwrap();
+    assert_eq!((stats.chunk_rows, stats.signal_bytes), (3, 2 * 4 * 1000));
+    t
+}
+
+async fn a_stale_attempts_writes_are_refused_and_change_nothing(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let r = record("simulation");
+    insert(s, &r, 3).await;
+    let a = instance(s, "replica-a").await;
+    let stale = s.claim(a.id, &["simulation"]).await.unwrap().unwrap().lease;
+    s.write(&stale, &[chunk(0, 100, 9.0)], None).await.unwrap();
+    // Replica a goes silent; the sweep requeues its job and replica b takes it as attempt 2.
+    let report = lose_everyone(s).await;
+    assert_eq!(report.requeued, vec![r.id]);
+    let b = instance(s, "replica-b").await;
+    let fresh = s.claim(b.id, &["simulation"]).await.unwrap().unwrap().lease;
+    assert_eq!(fresh.attempt, 2);
+    assert!(matches!(s.read_chunk(r.id, 0).await.unwrap(), ChunkRead::Pending), "the dead attempt's chunk is gone");
+    // The forged write of the stale attempt: refused, nothing stored, nothing ended.
+    let fenced = StoreError::Fenced { job: r.id, attempt: 1 };
+    assert_eq!(s.write(&stale, &[chunk(0, 100, 9.0)], None).await.unwrap_err(), fenced);
+    let progress = Some(ProgressUpdate { fraction: 0.9, eta_s: None });
+    assert_eq!(s.write(&stale, &[], progress).await.unwrap_err(), fenced);
+    assert_eq!(s.finish(&stale, finish_ok(100)).await.unwrap_err(), fenced);
+    assert_eq!(s.release(&stale, AttemptEnd::ReleasedAtShutdown).await.unwrap_err(), fenced);
+    let forged_owner = Lease { owner: a.id, ..fresh };
+    assert_eq!(
+        s.write(&forged_owner, &[chunk(0, 100, 9.0)], None).await.unwrap_err(),
+        StoreError::Fenced { job: r.id, attempt: 2 },
+        "the right attempt number from the wrong instance is refused too"
+    );
+    let now = s.get(r.id).await.unwrap();
+    assert_eq!((now.status, now.attempt, now.progress), (JobStatus::Running, 2, 0.0));
+    assert_eq!(s.chunk_count(r.id).await.unwrap(), 0);
+    // The live attempt writes and finishes.
+    s.write(&fresh, &[chunk(0, 100, 1.0)], None).await.unwrap();
+    let ChunkRead::Chunk(c) = s.read_chunk(r.id, 0).await.unwrap() else { panic!() };
+    assert_eq!(c.samples[0][0], 1.0, "the live attempt's data, not the dead one's");
+    s.finish(&fresh, finish_ok(100)).await.unwrap();
+    let done = s.get(r.id).await.unwrap();
+    assert_eq!(done.previous_attempts.len(), 1);
+    assert_eq!(done.previous_attempts[0].ended, AttemptEnd::InstanceLost);
+    assert_eq!(done.previous_attempts[0].instance, "replica-a");
+    assert_eq!(s.heartbeat(a.id).await.unwrap(), Beat::Forgotten, "the silent instance was removed");
+    assert_eq!(s.heartbeat(b.id).await.unwrap(), Beat::Alive);
+    t
+}
+
+async fn a_job_fails_once_its_attempts_are_lost_naming_them(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let r = record("simulation");
+    insert(s, &r, 2).await;
+    for n in 1..=2 {
+        let me = instance(s, &format!("doomed-{n}")).await;
+        assert_eq!(s.claim(me.id, &["simulation"]).await.unwrap().unwrap().lease.attempt, n);
+        let report = lose_everyone(s).await;
+        assert_eq!(if n == 1 { &report.requeued } else { &report.failed }, &vec![r.id]);
+    }
+    let failed = s.get(r.id).await.unwrap();
+    assert_eq!(failed.status, JobStatus::Failed);
+    match failed.error {
+        Some(JobFailure::AttemptsExhausted { attempts, message }) => {
+            assert_eq!(attempts, 2);
+            assert!(
+                message.contains("attempt 1 on doomed-1") && message.contains("attempt 2 on doomed-2"),
+                "{message}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(s.read_chunk(r.id, 0).await.unwrap(), ChunkRead::Ended(SeriesEnd::Failed { .. })));
+    t
+}
+
+async fn a_restarted_instance_rescues_its_previous_lifes_jobs_at_once(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let r = record("simulation");
+    insert(s, &r, 3).await;
+    let first_life = instance(s, "host-1:8080").await;
+    s.claim(first_life.id, &["simulation"]).await.unwrap().unwrap();
+    // The process is killed and starts again under the same name: no lease to wait for.
+    let second_life = Instance { id: uuid::Uuid::now_v7(), name: "host-1:8080".into(), slots: 2 };
+    let report = s.register(&second_life).await.unwrap();
+    assert_eq!(report.requeued, vec![r.id]);
+    assert_eq!(s.get(r.id).await.unwrap().status, JobStatus::Queued);
+    assert_eq!(s.claim(second_life.id, &["simulation"]).await.unwrap().unwrap().lease.attempt, 2);
+    t
+}
+
+async fn a_released_job_runs_again_and_its_history_says_why(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let r = record("simulation");
+    insert(s, &r, 1).await;
+    let me = instance(s, "draining").await;
+    let lease = s.claim(me.id, &["simulation"]).await.unwrap().unwrap().lease;
+    s.write(&lease, &[chunk(0, 10, 1.0)], Some(ProgressUpdate { fraction: 0.3, eta_s: Some(2.0) })).await.unwrap();
+    s.release(&lease, AttemptEnd::ReleasedAtShutdown).await.unwrap();
+    let queued = s.get(r.id).await.unwrap();
+    assert_eq!((queued.status, queued.progress, queued.attempt), (JobStatus::Queued, 0.0, 1));
+    assert_eq!(queued.previous_attempts[0].ended, AttemptEnd::ReleasedAtShutdown);
+    assert_eq!(s.chunk_count(r.id).await.unwrap(), 0);
+    // A release is not a lost attempt: with max_attempts 1 the job runs again, and its next lost
+    // attempt fails it.
+    let other = instance(s, "next").await;
+    assert_eq!(s.claim(other.id, &["simulation"]).await.unwrap().unwrap().lease.attempt, 2);
+    assert_eq!(lose_everyone(s).await.failed, vec![r.id]);
+    t
+}
+
+async fn cancellation_of_queued_running_and_finished_jobs(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    // Ids sort by creation, and claims take the oldest: the job made first is the one that runs.
+    let running = record("simulation");
+    insert(s, &running, 3).await;
+    tokio::time::sleep(Duration::from_millis(2)).await;
+    let queued = record("simulation");
+    insert(s, &queued, 3).await;
+    let me = instance(s, "w").await;
+    let lease = s.claim(me.id, &["simulation"]).await.unwrap().unwrap().lease;
+    assert_eq!(lease.job, running.id);
+    match s.cancel(queued.id).await.unwrap() {
+        CancelOutcome::Cancelled(r) => assert_eq!((r.status, r.cancel_requested), (JobStatus::Cancelled, true)),
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(s.read_chunk(queued.id, 0).await.unwrap(), ChunkRead::Ended(SeriesEnd::Cancelled { samples: 0 })));
+    let mut notices = s.hub().cancels();
+    assert!(matches!(s.cancel(running.id).await.unwrap(), CancelOutcome::Stopping(_)));
+    assert_eq!(notices.recv().await.unwrap(), running.id, "this process's runner hears it at once");
+    assert_eq!(s.cancel_requests(me.id).await.unwrap(), vec![running.id]);
+    let end = Finish { status: JobStatus::Cancelled, end: SeriesEnd::Cancelled { samples: 0 }, ..finish_ok(0) };
+    s.finish(&lease, Finish { summary: None, ..end }).await.unwrap();
+    assert!(s.cancel_requests(me.id).await.unwrap().is_empty());
+    assert_eq!(s.cancel(running.id).await.unwrap(), CancelOutcome::Deleted);
+    assert_eq!(s.get(running.id).await.unwrap_err(), StoreError::Gone(running.id));
+    assert_eq!(s.cancel(running.id).await.unwrap_err(), StoreError::Gone(running.id));
+    assert_eq!(s.read_chunk(running.id, 0).await.unwrap_err(), StoreError::Gone(running.id));
+    t
+}
+
+async fn retention_deletes_the_oldest_finished_jobs_first_and_leaves_tombstones(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let me = instance(s, "w").await;
+    let mut finished = Vec::new();
+    for _ in 0..5 {
+        let r = record("simulation");
+        insert(s, &r, 3).await;
+        let lease = s.claim(me.id, &["simulation"]).await.unwrap().unwrap().lease;
+        s.write(&lease, &[chunk(0, 100, 1.0)], None).await.unwrap();
+        s.finish(&lease, finish_ok(100)).await.unwrap();
+        finished.push(r.id);
+        tokio::time::sleep(Duration::from_millis(3)).await;
+    }
+    let active = record("simulation");
+    insert(s, &active, 3).await;
+    let unbounded = Retention { max_jobs: 100, max_bytes: u64::MAX, max_age: None, batch: 2 };
+    assert_eq!(s.expire(&unbounded).await.unwrap(), 0);
+    // Six jobs, at most four: the two oldest finished ones go (in batches of two).
+    assert_eq!(s.expire(&Retention { max_jobs: 4, ..unbounded }).await.unwrap(), 2);
+    assert_eq!(s.get(finished[0]).await.unwrap_err(), StoreError::Gone(finished[0]));
+    assert_eq!(s.get(finished[1]).await.unwrap_err(), StoreError::Gone(finished[1]));
+    assert!(s.get(finished[2]).await.is_ok());
+    // 800 bytes a job: a budget of 1700 keeps two finished jobs.
+    assert_eq!(s.expire(&Retention { max_bytes: 1700, ..unbounded }).await.unwrap(), 1);
+    assert!(s.get(finished[2]).await.is_err() && s.get(finished[3]).await.is_ok());
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    let aged = Retention { max_age: Some(Duration::from_millis(10)), ..unbounded };
+    assert_eq!(s.expire(&aged).await.unwrap(), 2);
+    assert_eq!(s.get(active.id).await.unwrap().status, JobStatus::Queued, "active jobs are never expired");
+    let stats = s.stats().await.unwrap();
+    assert_eq!((stats.chunk_rows, stats.signal_bytes, stats.tombstones), (0, 0, 5));
+    // Even under a budget of zero jobs the active one stays.
+    assert_eq!(s.expire(&Retention { max_jobs: 0, ..unbounded }).await.unwrap(), 0);
+    t
+}
+
+async fn concurrent_claimers_take_each_job_exactly_once(t: TestStore) -> TestStore {
+    let replicas: Vec<Arc<dyn Store>> = vec![
+        Arc::clone(&t.store),
+        if t.backend == Backend::Postgres { t.reopen().await.unwrap() } else { Arc::clone(&t.store) },
+    ];
+    let mut ids = Vec::new();
+    for _ in 0..40 {
+        let r = record("simulation");
+        insert(&*t.store, &r, 3).await;
+        ids.push(r.id);
+    }
+    let mut claimers = Vec::new();
+    for k in 0..4 {
+        let store = Arc::clone(&replicas[k % 2]);
+        claimers.push(tokio::spawn(async move {
+            // Claims need no registration (no sweep runs here): four workers, two per replica.
+            let me = Instance { id: uuid::Uuid::now_v7(), name: format!("claimer-{k}"), slots: 1 };
+            let mut mine = Vec::new();
+            while let Some(c) = store.claim(me.id, &["simulation"]).await.unwrap() {
+                mine.push(c.lease.job);
+            }
+            mine
+        }));
+    }
+    let mut claimed = Vec::new();
+    for c in claimers {
+        claimed.extend(c.await.unwrap());
+    }
+    claimed.sort();
+    assert_eq!(claimed, ids, "every job claimed, none twice");
+    t
+}
+
+/// A change committed through one replica wakes a follower on another within a notification's delay,
+/// well before the poll fallback would (PostgreSQL's LISTEN/NOTIFY across two stores on one database).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_notifications_reach_another_replica() {
+    let Some(t) = fresh(Backend::Postgres, "postgres_notifications_reach_another_replica").await else { return };
+    let other = t.reopen().await.unwrap();
+    let r = record("simulation");
+    insert(&*t.store, &r, 3).await;
+    let me = instance(&*t.store, "a").await;
+    let lease = t.store.claim(me.id, &["simulation"]).await.unwrap().unwrap().lease;
+    // Let the other replica's listener connect.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let mut watch = other.hub().watch(r.id);
+    watch.mark_seen();
+    let mut cancels = other.hub().cancels();
+    let started = std::time::Instant::now();
+    t.store.write(&lease, &[chunk(0, 10, 1.0)], None).await.unwrap();
+    watch.changed().await;
+    let waited = started.elapsed();
+    assert!(waited < Duration::from_millis(500), "woken by NOTIFY, not the 1 s poll: {waited:?}");
+    assert!(matches!(other.read_chunk(r.id, 0).await.unwrap(), ChunkRead::Chunk(_)));
+    t.store.cancel(r.id).await.unwrap();
+    let heard = tokio::time::timeout(Duration::from_secs(2), cancels.recv()).await.expect("the cancel is heard");
+    assert_eq!(heard.unwrap(), r.id);
+    drop(other);
+    t.cleanup().await;
+}
+
+/// One process serves an SQLite store: a second one opening the same file gets a clear error.
+#[tokio::test]
+async fn a_second_process_on_one_sqlite_file_is_refused_clearly() {
+    let t = fresh(Backend::Sqlite, "sqlite_lock").await.unwrap();
+    let Err(e) = t.reopen().await else { panic!("a second store on the same file opened") };
+    let text = e.to_string();
+    assert!(text.contains("in use by another spall process") && text.contains("pid"), "{text}");
+    assert!(text.contains("postgres"), "the error says what to do instead: {text}");
+}
