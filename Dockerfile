@@ -22,7 +22,10 @@ USER spall
 # The default store is an SQLite file on this volume: mount it to keep jobs across containers, or set
 # SPALL_STORE__BACKEND=postgres and SPALL_STORE__URL to run several replicas on one database.
 VOLUME /var/lib/spall
+# On a network address the service needs API keys (auth.mode = "api_key"); make the first admin key with
+# `docker run --rm -v spall-data:/var/lib/spall spall keys create --tenant ops --role admin`.
 ENV SPALL_SERVER__BIND=0.0.0.0:8080 \
+    SPALL_AUTH__MODE=api_key \
     SPALL_LOG__FORMAT=json \
     SPALL_STORE__PATH=/var/lib/spall/spall.db
 EXPOSE 8080

@@ -18,10 +18,10 @@
 use futures_util::StreamExt;
 use spall::config::{Config, StoreBackend};
 use spall::http::serve;
-use spall::jobs::{NewJob, RunOutcome, SimulationJob, WorkFactory};
+use spall::jobs::{NewJob, RunOutcome, SimulationJob, TenantQuota, WorkFactory};
 use spall::sim::{Flow, SimulationRequest, normalize, run};
 use spall::store::{
-    DEFAULT_TENANT, Instance, JobPayload, JobRecord, NewJobRow, PostgresStore, SeriesPlan, Store, StoredChunk,
+    Admit, DEFAULT_TENANT, Instance, JobPayload, JobRecord, NewJobRow, PostgresStore, SeriesPlan, Store, StoredChunk,
 };
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -164,6 +164,7 @@ async fn queue_overhead(config: Config, n: usize) -> (f64, f64) {
             run: serde_json::Value::Null,
             idempotency: None,
             tenant: DEFAULT_TENANT.into(),
+            quota: TenantQuota::UNBOUNDED,
             campaign: None,
         };
         let t = Instant::now();
@@ -193,8 +194,8 @@ async fn notify_latency(url: &str, n: usize) -> (f64, f64) {
     };
     let record = JobRecord::queued("bench", plan);
     let id = record.id;
-    let row = NewJobRow { record, payload: JobPayload::encode(&()).unwrap(), max_attempts: 1 };
-    a.insert(row, 1_000_000).await.unwrap();
+    let row = NewJobRow { record, payload: JobPayload::encode(&()).unwrap(), max_attempts: 1, max_running: 1 };
+    a.insert(row, Admit { queue_capacity: 1_000_000, tenant_max_queued: u64::MAX }).await.unwrap();
     let lease = a.claim(me.id, &["bench"]).await.unwrap().unwrap().lease;
     tokio::time::sleep(Duration::from_millis(300)).await;
     let mut times = Vec::new();

@@ -10,7 +10,7 @@ use std::path::Path;
 pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
 
 /// Sections an environment variable may address; anything else named SPALL_* (e.g. SPALL_DATA_DIR) is not config.
-const SECTIONS: [&str; 5] = ["server", "log", "jobs", "store", "limits"];
+const SECTIONS: [&str; 6] = ["server", "log", "jobs", "store", "limits", "auth"];
 
 /// Every setting of the service; config/default.toml documents each one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -26,6 +26,48 @@ pub struct Config {
     pub store: StoreConfig,
     /// Limits on what one request may cost.
     pub limits: LimitsConfig,
+    /// Who may do what: API keys, tenants and their quotas.
+    pub auth: AuthConfig,
+}
+
+/// Whether requests must carry an API key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AuthMode {
+    /// No keys: every request acts as an admin of the `default` tenant (loopback only, unless allowed).
+    None,
+    /// `Authorization: Bearer <key>` on every request but the open ones.
+    ApiKey,
+}
+
+/// Access control settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthConfig {
+    /// `none` or `api_key`.
+    pub mode: AuthMode,
+    /// With `mode = "none"`, serve on a non-loopback address anyway.
+    pub allow_anonymous_on_network: bool,
+    /// `/metrics` without a key.
+    pub open_metrics: bool,
+    /// `/docs` and `/openapi.json` without a key.
+    pub open_docs: bool,
+    /// Per-tenant quotas, unless a key overrides them.
+    pub quotas: QuotasConfig,
+}
+
+/// Per-tenant quotas (each key may override them).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QuotasConfig {
+    /// Jobs of one tenant waiting at most.
+    pub max_queued_jobs: u64,
+    /// Jobs of one tenant running at once at most, over every replica.
+    pub max_running_jobs: u64,
+    /// Sustained requests per second per tenant and replica (token bucket refill).
+    pub requests_per_s: f64,
+    /// Requests per tenant allowed in a burst (token bucket size).
+    pub burst: u64,
 }
 
 /// Listening and HTTP settings.
@@ -294,6 +336,13 @@ impl Config {
         }
         if l.max_upload_samples > crate::signal::analysis::MAX_ANALYSIS_SAMPLES {
             return bad("limits.max_upload_samples", "must be at most 16777216 (what one analysis accepts)");
+        }
+        let q = &self.auth.quotas;
+        if q.max_queued_jobs == 0 || q.max_running_jobs == 0 || q.burst == 0 {
+            return bad("auth.quotas", "max_queued_jobs, max_running_jobs and burst must be at least 1");
+        }
+        if !(q.requests_per_s.is_finite() && q.requests_per_s > 0.0) {
+            return bad("auth.quotas.requests_per_s", "must be a positive number");
         }
         Ok(())
     }

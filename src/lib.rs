@@ -3,6 +3,7 @@
 //! The pure core (`bearing`, `model`, `solver`, `signal`, `sim`) takes values and returns values;
 //! the shell (`jobs`, `store`, `http`, `cli`, `config`) does the I/O around it.
 
+pub mod auth;
 pub mod bearing;
 pub mod cli;
 pub mod config;

@@ -3,38 +3,22 @@
 //! What it pins: records round-trip exactly; idempotency keys per tenant; the shared queue capacity;
 //! claims FIFO by kind, each job to one claimer; chunks per attempt, in order; every worker write fenced
 //! by its lease; rescue of silent instances up to `max_attempts`; release at shutdown; cancellation;
-//! retention by count, bytes and age with tombstones; notifications across replicas.
+//! retention by count, bytes and age with tombstones; notifications across replicas; per-tenant
+//! queued quotas, round-robin claims across tenants with running caps, tenants in listings and
+//! tombstones; API keys stored as hashes and revoked.
 
 mod common;
 
 use common::stores::{Backend, TestStore, fresh};
 use spall::store::{
-    AttemptEnd, Beat, CancelOutcome, ChunkRead, Finish, IdempotencyTag, Inserted, Instance, JobFailure, JobId,
-    JobPayload, JobRecord, JobStatus, Lease, ListQuery, NewJobRow, ProgressUpdate, Retention, SeriesEnd, SeriesPlan,
-    SolverTotals, Store, StoreError, StoredChunk,
+    Admit, AttemptEnd, Beat, CancelOutcome, ChunkRead, Finish, IdempotencyTag, Inserted, Instance, JobFailure, JobId,
+    JobPayload, JobRecord, JobStatus, KeyRecord, Lease, ListQuery, NewJobRow, ProgressUpdate, QuotaOverrides,
+    Retention, Role, SeriesEnd, SeriesPlan, SolverTotals, Store, StoreError, StoredChunk,
 };
 use std::sync::Arc;
 use std::time::Duration;
 
-/// Runs `$test(TestStore)` once per backend, as three tests.
-macro_rules! conformance {
-    ($($test:ident),* $(,)?) => {
-        mod memory { $( #[tokio::test] async fn $test() { super::run(super::Backend::Memory, stringify!($test), super::$test).await } )* }
-        mod sqlite { $( #[tokio::test] async fn $test() { super::run(super::Backend::Sqlite, stringify!($test), super::$test).await } )* }
-        mod postgres { $( #[tokio::test(flavor = "multi_thread", worker_threads = 2)] async fn $test() { super::run(super::Backend::Postgres, stringify!($test), super::$test).await } )* }
-    };
-}
-
-async fn run<F, Fut>(backend: Backend, name: &str, test: F)
-where
-    F: FnOnce(TestStore) -> Fut,
-    Fut: std::future::Future<Output = TestStore>,
-{
-    let Some(store) = fresh(backend, name).await else { return };
-    test(store).await.cleanup().await;
-}
-
-conformance!(
+per_backend!(
     a_record_round_trips_exactly_and_lists_newest_first,
     idempotency_keys_belong_to_a_tenant,
     the_queue_capacity_is_shared,
@@ -47,7 +31,35 @@ conformance!(
     cancellation_of_queued_running_and_finished_jobs,
     retention_deletes_the_oldest_finished_jobs_first_and_leaves_tombstones,
     concurrent_claimers_take_each_job_exactly_once,
+    a_tenant_at_its_queued_quota_is_refused_and_another_is_not,
+    claims_take_turns_across_tenants_and_keep_running_caps,
+    listings_and_tombstones_keep_their_tenant,
+    keys_are_stored_as_hashes_listed_and_revoked,
 );
+
+/// No running cap (the quota tests set their own).
+const UNLIMITED: u64 = 1_000_000;
+
+fn admit(queue_capacity: u64) -> Admit {
+    Admit { queue_capacity, tenant_max_queued: u64::MAX }
+}
+
+fn of_tenant(tenant: &str) -> JobRecord {
+    JobRecord { tenant: tenant.into(), ..record("simulation") }
+}
+
+/// A queued row of `record`: three attempts, no running cap.
+fn row_of(record: JobRecord) -> NewJobRow {
+    NewJobRow { record, payload: JobPayload::encode(&0).unwrap(), max_attempts: 3, max_running: UNLIMITED }
+}
+
+async fn insert_for(store: &dyn Store, record: &JobRecord, max_running: u64) {
+    let row =
+        NewJobRow { record: record.clone(), payload: JobPayload::encode(&0).unwrap(), max_attempts: 3, max_running };
+    assert_eq!(store.insert(row, admit(1000)).await.unwrap(), Inserted::New);
+    // Distinct creation times, so "oldest" is well defined on every backend.
+    tokio::time::sleep(Duration::from_millis(2)).await;
+}
 
 fn plan(samples: u64) -> SeriesPlan {
     SeriesPlan {
@@ -69,8 +81,13 @@ fn record(kind: &str) -> JobRecord {
 }
 
 async fn insert(store: &dyn Store, record: &JobRecord, max_attempts: u32) {
-    let row = NewJobRow { record: record.clone(), payload: JobPayload::encode(&"data").unwrap(), max_attempts };
-    assert_eq!(store.insert(row, 1000).await.unwrap(), Inserted::New);
+    let row = NewJobRow {
+        record: record.clone(),
+        payload: JobPayload::encode(&"data").unwrap(),
+        max_attempts,
+        max_running: UNLIMITED,
+    };
+    assert_eq!(store.insert(row, admit(1000)).await.unwrap(), Inserted::New);
 }
 
 async fn instance(store: &dyn Store, name: &str) -> Instance {
@@ -112,14 +129,15 @@ async fn a_record_round_trips_exactly_and_lists_newest_first(t: TestStore) -> Te
     for r in &records {
         assert_eq!(&s.get(r.id).await.unwrap(), r, "{:?} round-trips exactly", t.backend);
     }
-    let first = s.list(&ListQuery { limit: 2, cursor: None, status: None }).await.unwrap();
+    let first = s.list(&ListQuery { limit: 2, cursor: None, status: None, tenant: None }).await.unwrap();
     assert_eq!(first.records.iter().map(|r| r.id).collect::<Vec<_>>(), vec![records[4].id, records[3].id]);
     assert_eq!(first.next_cursor, Some(records[3].id));
-    let second = s.list(&ListQuery { limit: 2, cursor: first.next_cursor, status: None }).await.unwrap();
+    let second = s.list(&ListQuery { limit: 2, cursor: first.next_cursor, status: None, tenant: None }).await.unwrap();
     assert_eq!(second.records.iter().map(|r| r.id).collect::<Vec<_>>(), vec![records[2].id, records[1].id]);
-    let last = s.list(&ListQuery { limit: 2, cursor: second.next_cursor, status: None }).await.unwrap();
+    let last = s.list(&ListQuery { limit: 2, cursor: second.next_cursor, status: None, tenant: None }).await.unwrap();
     assert_eq!((last.records.len(), last.next_cursor), (1, None));
-    let none = s.list(&ListQuery { limit: 9, cursor: None, status: Some(JobStatus::Running) }).await.unwrap();
+    let none =
+        s.list(&ListQuery { limit: 9, cursor: None, status: Some(JobStatus::Running), tenant: None }).await.unwrap();
     assert!(none.records.is_empty());
     let unknown = JobId::now_v7();
     assert_eq!(s.get(unknown).await.unwrap_err(), StoreError::NotFound(unknown));
@@ -135,8 +153,13 @@ async fn idempotency_keys_belong_to_a_tenant(t: TestStore) -> TestStore {
     insert(s, &a, 3).await;
     let mut again = record("simulation");
     again.idempotency = a.idempotency.clone();
-    let row = NewJobRow { record: again.clone(), payload: JobPayload::encode(&1).unwrap(), max_attempts: 3 };
-    match s.insert(row, 1000).await.unwrap() {
+    let row = NewJobRow {
+        record: again.clone(),
+        payload: JobPayload::encode(&1).unwrap(),
+        max_attempts: 3,
+        max_running: UNLIMITED,
+    };
+    match s.insert(row, admit(1000)).await.unwrap() {
         Inserted::Existing(held) => assert_eq!(held.id, a.id),
         other => panic!("{other:?}"),
     }
@@ -154,17 +177,17 @@ async fn idempotency_keys_belong_to_a_tenant(t: TestStore) -> TestStore {
 async fn the_queue_capacity_is_shared(t: TestStore) -> TestStore {
     let s = &*t.store;
     for _ in 0..2 {
-        let row = NewJobRow { record: record("simulation"), payload: JobPayload::encode(&0).unwrap(), max_attempts: 3 };
-        assert_eq!(s.insert(row, 2).await.unwrap(), Inserted::New);
+        let row = row_of(record("simulation"));
+        assert_eq!(s.insert(row, admit(2)).await.unwrap(), Inserted::New);
     }
-    let row = NewJobRow { record: record("simulation"), payload: JobPayload::encode(&0).unwrap(), max_attempts: 3 };
-    assert_eq!(s.insert(row, 2).await.unwrap(), Inserted::QueueFull { queued: 2 });
+    let row = row_of(record("simulation"));
+    assert_eq!(s.insert(row, admit(2)).await.unwrap(), Inserted::QueueFull { queued: 2 });
     assert_eq!(s.queued_count().await.unwrap(), 2);
     // A claimed job no longer waits: its place is free.
     let me = instance(s, "a").await;
     s.claim(me.id, &["simulation"]).await.unwrap().unwrap();
-    let row = NewJobRow { record: record("simulation"), payload: JobPayload::encode(&0).unwrap(), max_attempts: 3 };
-    assert_eq!(s.insert(row, 2).await.unwrap(), Inserted::New);
+    let row = row_of(record("simulation"));
+    assert_eq!(s.insert(row, admit(2)).await.unwrap(), Inserted::New);
     t
 }
 
@@ -460,4 +483,114 @@ async fn a_second_process_on_one_sqlite_file_is_refused_clearly() {
     let text = e.to_string();
     assert!(text.contains("in use by another spall process") && text.contains("pid"), "{text}");
     assert!(text.contains("postgres"), "the error says what to do instead: {text}");
+}
+
+async fn a_tenant_at_its_queued_quota_is_refused_and_another_is_not(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let quota = Admit { queue_capacity: 100, tenant_max_queued: 2 };
+    let row = |tenant: &str| row_of(of_tenant(tenant));
+    assert_eq!(s.insert(row("a"), quota).await.unwrap(), Inserted::New);
+    assert_eq!(s.insert(row("a"), quota).await.unwrap(), Inserted::New);
+    assert_eq!(s.insert(row("a"), quota).await.unwrap(), Inserted::TenantQuotaFull { queued: 2 });
+    assert_eq!(s.insert(row("b"), quota).await.unwrap(), Inserted::New, "another tenant has its own quota");
+    // The shared capacity still binds first.
+    let tight = Admit { queue_capacity: 3, tenant_max_queued: 10 };
+    assert_eq!(s.insert(row("c"), tight).await.unwrap(), Inserted::QueueFull { queued: 3 });
+    t
+}
+
+async fn claims_take_turns_across_tenants_and_keep_running_caps(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let busy: Vec<JobRecord> = (0..4).map(|_| of_tenant("busy")).collect();
+    for r in &busy {
+        insert_for(s, r, UNLIMITED).await;
+    }
+    let late = of_tenant("late");
+    insert_for(s, &late, UNLIMITED).await;
+    let me = instance(s, "w").await;
+    let mut order = Vec::new();
+    for _ in 0..5 {
+        order.push(s.claim(me.id, &["simulation"]).await.unwrap().unwrap().record.id);
+    }
+    // Neither tenant was served before: the older job first; then the tenant served longest ago.
+    assert_eq!(order, vec![busy[0].id, late.id, busy[1].id, busy[2].id, busy[3].id]);
+
+    // A tenant at its running cap waits while another's job goes ahead.
+    let capped: Vec<JobRecord> = (0..2).map(|_| of_tenant("capped")).collect();
+    for r in &capped {
+        insert_for(s, r, 1).await;
+    }
+    let other = of_tenant("other");
+    insert_for(s, &other, UNLIMITED).await;
+    let first = s.claim(me.id, &["simulation"]).await.unwrap().unwrap();
+    assert_eq!(first.record.id, capped[0].id);
+    assert_eq!(s.claim(me.id, &["simulation"]).await.unwrap().unwrap().record.id, other.id);
+    assert!(s.claim(me.id, &["simulation"]).await.unwrap().is_none(), "capped has one running, its cap");
+    s.finish(&first.lease, finish_ok(0)).await.unwrap();
+    assert_eq!(s.claim(me.id, &["simulation"]).await.unwrap().unwrap().record.id, capped[1].id);
+    t
+}
+
+async fn listings_and_tombstones_keep_their_tenant(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let (a, b) = (of_tenant("a"), of_tenant("b"));
+    insert_for(s, &a, UNLIMITED).await;
+    insert_for(s, &b, UNLIMITED).await;
+    let only_a = ListQuery { limit: 10, tenant: Some("a".into()), ..ListQuery::default() };
+    let ids: Vec<JobId> = s.list(&only_a).await.unwrap().records.iter().map(|r| r.id).collect();
+    assert_eq!(ids, vec![a.id]);
+    let all = ListQuery { limit: 10, ..ListQuery::default() };
+    assert_eq!(s.list(&all).await.unwrap().records.len(), 2);
+    assert_eq!(s.get(a.id).await.unwrap().tenant, "a");
+    assert_eq!(s.deleted_tenant(a.id).await.unwrap(), None, "not deleted yet");
+    s.delete(a.id).await.unwrap();
+    assert_eq!(s.get(a.id).await.unwrap_err(), StoreError::Gone(a.id));
+    assert_eq!(s.deleted_tenant(a.id).await.unwrap().as_deref(), Some("a"));
+    let stats = s.stats().await.unwrap();
+    assert!(stats.jobs_by_tenant.contains(&("b".to_string(), JobStatus::Queued, 1)), "{:?}", stats.jobs_by_tenant);
+    assert!(!stats.jobs_by_tenant.iter().any(|(tenant, _, _)| tenant == "a"), "{:?}", stats.jobs_by_tenant);
+    t
+}
+
+async fn keys_are_stored_as_hashes_listed_and_revoked(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let created_at = chrono::DateTime::from_timestamp_micros(1_765_000_000_123_456).unwrap();
+    let key = KeyRecord {
+        id: "k1".into(),
+        tenant: "plant-a".into(),
+        role: Role::Submit,
+        name: "dashboard".into(),
+        secret_sha256: "ab".repeat(32),
+        created_at,
+        revoked_at: None,
+        quotas: QuotaOverrides {
+            max_queued_jobs: Some(5),
+            max_running_jobs: None,
+            requests_per_s: Some(2.5),
+            burst: Some(10),
+        },
+    };
+    s.create_key(&key).await.unwrap();
+    let second = KeyRecord {
+        id: "k2".into(),
+        role: Role::Admin,
+        quotas: QuotaOverrides::default(),
+        created_at: created_at + chrono::Duration::seconds(1),
+        ..key.clone()
+    };
+    s.create_key(&second).await.unwrap();
+    assert!(s.create_key(&key).await.is_err(), "a key id is unique");
+    assert_eq!(s.key("k1").await.unwrap().as_ref(), Some(&key), "a key round-trips exactly");
+    assert_eq!(s.key("nope").await.unwrap(), None);
+    let ids: Vec<String> = s.keys().await.unwrap().into_iter().map(|k| k.id).collect();
+    assert_eq!(ids, vec!["k1", "k2"], "oldest first");
+    let revoked = s.revoke_key("k1").await.unwrap().unwrap();
+    let at = revoked.revoked_at.expect("revoked");
+    assert_eq!(s.key("k1").await.unwrap().unwrap().revoked_at, Some(at));
+    // Revoking again keeps the first time.
+    tokio::time::sleep(Duration::from_millis(2)).await;
+    assert_eq!(s.revoke_key("k1").await.unwrap().unwrap().revoked_at, Some(at));
+    assert_eq!(s.revoke_key("nope").await.unwrap(), None);
+    assert_eq!(s.key("k2").await.unwrap().unwrap().revoked_at, None);
+    t
 }

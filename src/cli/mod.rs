@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 mod analyze;
 mod frequencies;
+mod keys;
 mod openapi;
 pub mod serve;
 mod simulate;
@@ -29,6 +30,8 @@ enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// Print the OpenAPI document.
     Openapi(openapi::OpenapiArgs),
+    /// Manage API keys in the configured store: create, list, revoke.
+    Keys(keys::KeysArgs),
 }
 
 /// Parses the command line and runs the subcommand; the exit code says whether it worked.
@@ -40,6 +43,7 @@ pub fn main() -> ExitCode {
         Command::Frequencies(args) => frequencies::run(args),
         Command::Analyze(args) => analyze::run(args),
         Command::Openapi(args) => openapi::run(args),
+        Command::Keys(args) => keys::run(args),
     }
 }
 

@@ -35,6 +35,21 @@ pub enum StartError {
     Register(#[from] StoreError),
 }
 
+/// Why `config` must not start: serving without keys on a non-loopback address, unless allowed.
+pub fn start_refusal(config: &Config) -> Option<String> {
+    let auth = &config.auth;
+    let open = auth.mode == crate::config::AuthMode::None && !auth.allow_anonymous_on_network;
+    (open && !config.server.bind.ip().is_loopback()).then(|| {
+        format!(
+            "refusing to serve on {} without access control: anyone who reaches the port could submit, read and \
+             delete every job. Set auth.mode = \"api_key\" (SPALL_AUTH__MODE=api_key) and make keys with \
+             `spall keys create`, or bind to 127.0.0.1, or set auth.allow_anonymous_on_network = true to accept \
+             the risk (see docs/security.md)",
+            config.server.bind
+        )
+    })
+}
+
 /// Opens the store `config` names (creating the SQLite file and applying migrations on first use).
 pub async fn open_store(config: &Config) -> Result<Arc<dyn Store>, OpenError> {
     let s = &config.store;
@@ -156,6 +171,10 @@ pub fn run(args: ServeArgs) -> ExitCode {
     };
     if let Some(bind) = args.bind {
         config.server.bind = bind;
+    }
+    if let Some(why) = start_refusal(&config) {
+        eprintln!("spall serve: {why}");
+        return ExitCode::from(2);
     }
     init_logging(&config);
     let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {

@@ -1,9 +1,10 @@
 //! The HTTP layer's one error enum; each variant is one problem type, mapped in one `IntoResponse`.
 
 use super::problem::{PROBLEM_JSON, Problem};
+use crate::auth::KeyRejection;
 use crate::jobs::SubmitError;
 use crate::signal::SignalError;
-use crate::store::{JobId, JobStatus, StoreError};
+use crate::store::{JobId, JobStatus, Role, StoreError};
 use crate::validation::FieldError;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -125,6 +126,44 @@ pub enum ApiError {
         /// Retry-After seconds.
         retry_after_s: u64,
     },
+    /// No usable API key.
+    #[error("{}", .0.explain())]
+    Unauthorized(KeyRejection),
+    /// The key's role is too weak for the route.
+    #[error("this needs a key of role `{}` or above; this key's role is `{}`", needed.as_str(), role.as_str())]
+    Forbidden {
+        /// The key's role.
+        role: Role,
+        /// What the route needs.
+        needed: Role,
+    },
+    /// The tenant's request rate is exceeded.
+    #[error(
+        "tenant {tenant:?} is over its request rate ({requests_per_s}/s, bursts of {burst}); retry in {retry_after_s} s"
+    )]
+    RateLimited {
+        /// The tenant.
+        tenant: String,
+        /// Its rate.
+        requests_per_s: f64,
+        /// Its burst.
+        burst: u64,
+        /// Retry-After seconds.
+        retry_after_s: u64,
+    },
+    /// The tenant has as many jobs waiting as its quota allows.
+    #[error("tenant {tenant:?} has {limit} jobs waiting, its quota; retry in {retry_after_s} s")]
+    TenantQuotaFull {
+        /// The tenant.
+        tenant: String,
+        /// The quota.
+        limit: u64,
+        /// Retry-After seconds.
+        retry_after_s: u64,
+    },
+    /// No API key with this id.
+    #[error("no API key {0:?}")]
+    KeyNotFound(String),
     /// A bug; the detail is logged, never shown.
     #[error("internal error: {0}")]
     Internal(String),
@@ -143,7 +182,12 @@ impl ApiError {
             Self::UnsupportedMediaType { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             Self::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             Self::BodyReadTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
-            Self::JobNotFound(_) | Self::BearingNotFound(_) | Self::RouteNotFound(_) => StatusCode::NOT_FOUND,
+            Self::JobNotFound(_) | Self::BearingNotFound(_) | Self::RouteNotFound(_) | Self::KeyNotFound(_) => {
+                StatusCode::NOT_FOUND
+            }
+            Self::Unauthorized(_) => StatusCode::UNAUTHORIZED,
+            Self::Forbidden { .. } => StatusCode::FORBIDDEN,
+            Self::RateLimited { .. } | Self::TenantQuotaFull { .. } => StatusCode::TOO_MANY_REQUESTS,
             Self::JobGone(_) => StatusCode::GONE,
             Self::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
             Self::JobConflict { .. } => StatusCode::CONFLICT,
@@ -241,6 +285,21 @@ impl ApiError {
                 retry_after_s: Some(*retry_after_s),
                 ..Problem::new("store-unavailable", "The job store is unavailable", status, detail)
             },
+            Self::Unauthorized(_) => Problem::new("unauthorized", "An API key is needed", status, detail),
+            Self::Forbidden { .. } => Problem::new("forbidden", "The key's role does not allow this", status, detail),
+            Self::RateLimited { requests_per_s, retry_after_s, .. } => Problem {
+                retry_after_s: Some(*retry_after_s),
+                limit_name: Some("auth.quotas.requests_per_s".into()),
+                limit: Some(*requests_per_s),
+                ..Problem::new("rate-limited", "Too many requests from this tenant", status, detail)
+            },
+            Self::TenantQuotaFull { limit, retry_after_s, .. } => Problem {
+                retry_after_s: Some(*retry_after_s),
+                limit_name: Some("auth.quotas.max_queued_jobs".into()),
+                limit: Some(*limit as f64),
+                ..Problem::new("tenant-quota", "Too many jobs of this tenant waiting", status, detail)
+            },
+            Self::KeyNotFound(_) => Problem::new("not-found", "No such API key", status, detail),
             Self::Internal(_) => {
                 Problem::new("internal", "Internal error", status, "an internal error occurred; it has been logged")
             }
@@ -279,6 +338,9 @@ impl ApiError {
     pub fn from_submit(e: SubmitError, draining_retry_after_s: u64) -> Self {
         match e {
             SubmitError::QueueFull { capacity, retry_after_s } => Self::QueueFull { capacity, retry_after_s },
+            SubmitError::TenantQuotaFull { tenant, limit, retry_after_s } => {
+                Self::TenantQuotaFull { tenant, limit, retry_after_s }
+            }
             SubmitError::Draining => Self::Draining { retry_after_s: draining_retry_after_s },
             SubmitError::IdempotencyConflict { key } => Self::IdempotencyConflict(key),
             SubmitError::OverBudget { bytes, limit } => Self::OverStoreBudget { bytes, limit },
@@ -312,6 +374,10 @@ impl IntoResponse for ApiError {
             Self::StoreUnavailable { reason, .. } => tracing::error!(reason = %reason, "the job store is unavailable"),
             _ => {}
         }
-        problem_response(&self.problem())
+        let mut response = problem_response(&self.problem());
+        if matches!(self, Self::Unauthorized(_)) {
+            response.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer realm=\"spall\""));
+        }
+        response
     }
 }

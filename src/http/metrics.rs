@@ -10,6 +10,7 @@ use std::sync::Mutex;
 #[derive(Debug, Default)]
 pub struct HttpMetrics {
     requests: Mutex<BTreeMap<(String, String, u16), u64>>,
+    by_tenant: Mutex<BTreeMap<(String, u16), u64>>,
 }
 
 impl HttpMetrics {
@@ -17,6 +18,12 @@ impl HttpMetrics {
     pub fn record(&self, method: &str, route: &str, status: u16) {
         let mut map = self.requests.lock().unwrap_or_else(|e| e.into_inner());
         *map.entry((method.to_string(), route.to_string(), status)).or_insert(0) += 1;
+    }
+
+    /// Counts one response served to an authenticated tenant.
+    pub fn record_tenant(&self, tenant: &str, status: u16) {
+        let mut map = self.by_tenant.lock().unwrap_or_else(|e| e.into_inner());
+        *map.entry((tenant.to_string(), status)).or_insert(0) += 1;
     }
 
     /// Renders every metric of the service in the Prometheus text format (version 0.0.4).
@@ -33,6 +40,12 @@ impl HttpMetrics {
                 escape(route)
             );
         }
+        let _ = writeln!(out, "# HELP spall_tenant_requests_total Authenticated HTTP responses by tenant and status.");
+        let _ = writeln!(out, "# TYPE spall_tenant_requests_total counter");
+        for ((tenant, status), n) in self.by_tenant.lock().unwrap_or_else(|e| e.into_inner()).iter() {
+            let _ =
+                writeln!(out, "spall_tenant_requests_total{{tenant=\"{}\",status=\"{status}\"}} {n}", escape(tenant));
+        }
         // The store's figures are shared by every replica; a failed read leaves them out of this scrape.
         match queue.store().stats().await {
             Ok(stats) => {
@@ -40,6 +53,19 @@ impl HttpMetrics {
                 let _ = writeln!(out, "# TYPE spall_jobs gauge");
                 for (status, n) in &stats.jobs_by_status {
                     let _ = writeln!(out, "spall_jobs{{status=\"{}\"}} {n}", status.as_str());
+                }
+                let _ = writeln!(
+                    out,
+                    "# HELP spall_tenant_jobs Jobs held by the store, by tenant and status (all replicas)."
+                );
+                let _ = writeln!(out, "# TYPE spall_tenant_jobs gauge");
+                for (tenant, status, n) in &stats.jobs_by_tenant {
+                    let _ = writeln!(
+                        out,
+                        "spall_tenant_jobs{{tenant=\"{}\",status=\"{}\"}} {n}",
+                        escape(tenant),
+                        status.as_str()
+                    );
                 }
                 let queued = stats.jobs_by_status.iter().find(|(s, _)| *s == crate::store::JobStatus::Queued);
                 let _ = writeln!(out, "# HELP spall_queue_depth Jobs waiting for a worker (all replicas).");

@@ -30,6 +30,9 @@ pub async fn count_requests(State(app): State<AppState>, request: Request, next:
     let response = next.run(request).await;
     let route = response.extensions().get::<MatchedPath>().map_or("unmatched", |m| m.as_str()).to_string();
     app.http_metrics().record(&method, &route, response.status().as_u16());
+    if let Some(super::auth::ServedTenant(tenant)) = response.extensions().get() {
+        app.http_metrics().record_tenant(tenant, response.status().as_u16());
+    }
     response
 }
 

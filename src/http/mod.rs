@@ -1,6 +1,7 @@
 //! The axum router, handlers per resource, problem+json errors, streaming and the OpenAPI document.
 
 pub mod analysis_runner;
+pub mod auth;
 pub mod error;
 pub mod events;
 pub mod extract;
@@ -25,7 +26,7 @@ use axum::extract::DefaultBodyLimit;
 use axum::http::uri::PathAndQuery;
 use axum::http::{HeaderName, HeaderValue, Method, Uri, header};
 use axum::response::{IntoResponse, Response};
-use routes::{analysis, catalog, ops, simulations};
+use routes::{analysis, catalog, keys, ops, simulations};
 use std::sync::OnceLock;
 use tower::ServiceExt;
 use tower_http::compression::CompressionLayer;
@@ -53,6 +54,7 @@ use utoipa_axum::routes;
         (name = "analysis", description = "Spectra, fault markers and diagnosis"),
         (name = "bearings", description = "The bearing catalog and kinematic fault frequencies"),
         (name = "operations", description = "Health, readiness, metrics, this document"),
+        (name = "keys", description = "API keys (admin): create, list, revoke"),
     ),
     components(schemas(Problem, crate::validation::FieldError))
 )]
@@ -71,6 +73,8 @@ fn documented_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(catalog::get_bearing))
         .routes(routes!(catalog::get_frequencies))
         .routes(routes!(catalog::list_presets))
+        .routes(routes!(keys::create_key, keys::list_keys))
+        .routes(routes!(keys::delete_key))
         .routes(routes!(ops::healthz))
         .routes(routes!(ops::readyz))
         .routes(routes!(ops::metrics))
@@ -80,7 +84,9 @@ fn documented_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
 
 /// The OpenAPI 3.1 document of the service (what `spall openapi` prints and `api/openapi.json` holds).
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    documented_routes().1
+    let mut doc = documented_routes().1;
+    auth::document_security(&mut doc);
+    doc
 }
 
 /// The OpenAPI document as pretty JSON with a final newline.
@@ -117,6 +123,7 @@ fn cors_layer(origins: &[String]) -> Option<CorsLayer> {
             .allow_methods([Method::GET, Method::POST, Method::DELETE])
             .allow_headers([
                 header::CONTENT_TYPE,
+                header::AUTHORIZATION,
                 HeaderName::from_static("idempotency-key"),
                 HeaderName::from_static("last-event-id"),
                 request_id.clone(),
@@ -126,6 +133,7 @@ fn cors_layer(origins: &[String]) -> Option<CorsLayer> {
                 header::RETRY_AFTER,
                 header::CONTENT_TYPE,
                 header::CONTENT_DISPOSITION,
+                header::WWW_AUTHENTICATE,
                 HeaderName::from_static("idempotent-replayed"),
                 request_id,
             ])
@@ -176,6 +184,7 @@ pub fn app(state: AppState) -> Router {
         .merge(Router::from(docs))
         .fallback(middleware::route_not_found)
         .method_not_allowed_fallback(middleware::method_not_allowed)
+        .route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::authenticate))
         .route_layer(axum::middleware::from_fn(middleware::expose_matched_path))
         .layer(axum::Extension(extract::BodyLimit(limit)))
         .layer(axum::Extension(extract::BodyReadTimeout(body_read_timeout)))

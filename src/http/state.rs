@@ -23,6 +23,7 @@ struct Inner {
     spectra: SpectrumCache,
     analyses: Arc<AnalysisRunner>,
     closing: tokio::sync::watch::Sender<bool>,
+    rate_limiter: crate::auth::RateLimiter,
 }
 
 impl AppState {
@@ -33,7 +34,10 @@ impl AppState {
         let analyses = Arc::new(AnalysisRunner::new(config.jobs.effective_workers()));
         let closing = tokio::sync::watch::channel(false).0;
         let http_metrics = HttpMetrics::default();
-        Self { inner: Arc::new(Inner { config, queue, runner, http_metrics, spectra, analyses, closing }) }
+        let rate_limiter = crate::auth::RateLimiter::default();
+        Self {
+            inner: Arc::new(Inner { config, queue, runner, http_metrics, spectra, analyses, closing, rate_limiter }),
+        }
     }
 
     /// The configuration.
@@ -75,6 +79,11 @@ impl AppState {
     /// Ends the open streams of unfinished jobs (see [`Self::closing`]).
     pub fn close_streams(&self) {
         self.inner.closing.send_replace(true);
+    }
+
+    /// The per-tenant request-rate buckets of this replica.
+    pub fn rate_limiter(&self) -> &crate::auth::RateLimiter {
+        &self.inner.rate_limiter
     }
 
     /// Where analyses run (blocking pool, bounded, with reused FFT planners).

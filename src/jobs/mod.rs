@@ -15,7 +15,7 @@ mod worker;
 pub use context::{RunContext, RunError, RunOutcome, StopFlag, StopReason, Work};
 pub use job::{Job, Registry};
 pub use metrics::{DURATION_BUCKETS_S, JobMetrics, JobMetricsSnapshot};
-pub use queue::{Admission, JobQueue, NewJob, SubmitError, Submitted};
+pub use queue::{Admission, JobQueue, NewJob, SubmitError, Submitted, TenantQuota};
 pub use runner::{DrainReport, Runner, RunnerConfig};
 pub use simulation::{SimulationJob, WorkFactory};
 pub use worker::run_in_place;

@@ -3,8 +3,8 @@
 
 use super::job::Job;
 use crate::store::{
-    CampaignLink, CancelOutcome, IdempotencyTag, Inserted, JobId, JobPayload, JobRecord, NewJobRow, SeriesPlan, Store,
-    StoreError,
+    Admit, CampaignLink, CancelOutcome, IdempotencyTag, Inserted, JobId, JobPayload, JobRecord, NewJobRow, SeriesPlan,
+    Store, StoreError,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -26,8 +26,24 @@ pub struct NewJob<J> {
     pub idempotency: Option<IdempotencyTag>,
     /// The tenant it belongs to.
     pub tenant: String,
+    /// The tenant's quotas, as the submitting key has them.
+    pub quota: TenantQuota,
     /// The campaign it is a record of.
     pub campaign: Option<CampaignLink>,
+}
+
+/// A tenant's job quotas (from `[auth.quotas]`, with the submitting key's overrides).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TenantQuota {
+    /// Jobs of the tenant waiting at most.
+    pub max_queued: u64,
+    /// Jobs of the tenant running at once at most (over every replica).
+    pub max_running: u64,
+}
+
+impl TenantQuota {
+    /// No per-tenant bound beyond the shared queue (internal submitters such as the benches).
+    pub const UNBOUNDED: Self = Self { max_queued: u64::MAX, max_running: 1_000_000 };
 }
 
 /// A job accepted by `submit`.
@@ -47,6 +63,16 @@ pub enum SubmitError {
     QueueFull {
         /// The configured capacity.
         capacity: usize,
+        /// Seconds to suggest in Retry-After.
+        retry_after_s: u64,
+    },
+    /// The tenant has `limit` jobs waiting already (its quota).
+    #[error("tenant {tenant:?} has {limit} jobs waiting, its quota; retry in {retry_after_s} s")]
+    TenantQuotaFull {
+        /// The tenant.
+        tenant: String,
+        /// The quota (`auth.quotas.max_queued_jobs` or the key's override).
+        limit: u64,
         /// Seconds to suggest in Retry-After.
         retry_after_s: u64,
     },
@@ -130,15 +156,20 @@ impl JobQueue {
             return Err(SubmitError::OverBudget { bytes, limit: a.max_bytes });
         }
         let mut record = JobRecord::queued(J::KIND, job.plan);
-        record.tenant = job.tenant;
+        record.tenant = job.tenant.clone();
         record.campaign = job.campaign;
         record.request = job.request;
         record.fault_frequencies = job.fault_frequencies;
         record.run = job.run;
         record.idempotency = job.idempotency.clone();
-        let row =
-            NewJobRow { record: record.clone(), payload: JobPayload::encode(&job.data)?, max_attempts: a.max_attempts };
-        match self.store.insert(row, a.queue_capacity as u64).await? {
+        let row = NewJobRow {
+            record: record.clone(),
+            payload: JobPayload::encode(&job.data)?,
+            max_attempts: a.max_attempts,
+            max_running: job.quota.max_running,
+        };
+        let admit = Admit { queue_capacity: a.queue_capacity as u64, tenant_max_queued: job.quota.max_queued };
+        match self.store.insert(row, admit).await? {
             Inserted::New => {
                 tracing::info!(job = %record.id, kind = J::KIND, samples = record.plan.total_samples, "job queued");
                 Ok(Submitted::Created(record))
@@ -147,6 +178,11 @@ impl JobQueue {
             Inserted::QueueFull { .. } => {
                 Err(SubmitError::QueueFull { capacity: a.queue_capacity, retry_after_s: a.retry_after_s })
             }
+            Inserted::TenantQuotaFull { .. } => Err(SubmitError::TenantQuotaFull {
+                tenant: job.tenant,
+                limit: job.quota.max_queued,
+                retry_after_s: a.retry_after_s,
+            }),
         }
     }
 

@@ -233,7 +233,8 @@ async fn in_place_lease(store: &Arc<dyn Store>, plan: &SeriesPlan) -> Result<Lea
     store.register(&me).await?;
     let record = crate::store::JobRecord::queued("in-place", plan.clone());
     let payload = crate::store::JobPayload::encode(&())?;
-    store.insert(crate::store::NewJobRow { record, payload, max_attempts: 1 }, 1).await?;
+    let row = crate::store::NewJobRow { record, payload, max_attempts: 1, max_running: 1 };
+    store.insert(row, crate::store::Admit { queue_capacity: u64::MAX, tenant_max_queued: u64::MAX }).await?;
     let claimed = store.claim(me.id, &["in-place"]).await?.ok_or(StoreError::Unavailable("no job".into()))?;
     Ok(claimed.lease)
 }

@@ -4,9 +4,9 @@
 
 use super::rescue::{EndedAttempt, Next, after_attempt, lost_after};
 use super::{
-    AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
-    JobPayload, JobRecord, JobStatus, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, Page, ProgressUpdate, RescueReport,
-    Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
+    Admit, AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
+    JobPayload, JobRecord, JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, Page, ProgressUpdate,
+    RescueReport, Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
 };
 use chrono::{DateTime, Utc};
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
@@ -23,6 +23,7 @@ struct Entry {
     chunks: Vec<Arc<StoredChunk>>,
     end: Option<SeriesEnd>,
     bytes: u64,
+    max_running: u64,
 }
 
 impl Entry {
@@ -42,14 +43,17 @@ struct Registered {
 struct Inner {
     jobs: BTreeMap<JobId, Entry>,
     keys: HashMap<(String, String), JobId>,
-    tombstones: HashSet<JobId>,
+    // The tenant of each deleted job, so another tenant's request for it is a 404.
+    tombstones: HashMap<JobId, String>,
     tombstone_order: VecDeque<JobId>,
     instances: HashMap<InstanceId, Registered>,
+    turns: HashMap<String, DateTime<Utc>>,
+    api_keys: BTreeMap<(DateTime<Utc>, String), KeyRecord>,
 }
 
 impl Inner {
     fn missing(&self, id: JobId) -> StoreError {
-        if self.tombstones.contains(&id) { StoreError::Gone(id) } else { StoreError::NotFound(id) }
+        if self.tombstones.contains_key(&id) { StoreError::Gone(id) } else { StoreError::NotFound(id) }
     }
 
     fn entry(&mut self, id: JobId) -> Result<&mut Entry, StoreError> {
@@ -68,12 +72,11 @@ impl Inner {
     }
 
     fn drop_job(&mut self, id: JobId) {
-        if let Some(entry) = self.jobs.remove(&id)
-            && let Some(tag) = &entry.record.idempotency
-        {
+        let Some(entry) = self.jobs.remove(&id) else { return };
+        if let Some(tag) = &entry.record.idempotency {
             self.keys.remove(&(entry.record.tenant.clone(), tag.key.clone()));
         }
-        if self.tombstones.insert(id) {
+        if self.tombstones.insert(id, entry.record.tenant).is_none() {
             self.tombstone_order.push_back(id);
             if self.tombstone_order.len() as u64 > MAX_TOMBSTONES
                 && let Some(old) = self.tombstone_order.pop_front()
@@ -186,10 +189,10 @@ impl Store for MemoryStore {
         &self.hub
     }
 
-    async fn insert(&self, job: NewJobRow, queue_capacity: u64) -> Result<Inserted, StoreError> {
+    async fn insert(&self, job: NewJobRow, admit: Admit) -> Result<Inserted, StoreError> {
         let mut inner = self.lock();
         let record = job.record;
-        if inner.jobs.contains_key(&record.id) || inner.tombstones.contains(&record.id) {
+        if inner.jobs.contains_key(&record.id) || inner.tombstones.contains_key(&record.id) {
             return Err(StoreError::Duplicate(record.id));
         }
         let key = record.idempotency.as_ref().map(|t| (record.tenant.clone(), t.key.clone()));
@@ -199,8 +202,16 @@ impl Store for MemoryStore {
             return Ok(Inserted::Existing(Box::new(existing.record.clone())));
         }
         let queued = inner.jobs.values().filter(|e| e.record.status == JobStatus::Queued).count() as u64;
-        if queued >= queue_capacity {
+        if queued >= admit.queue_capacity {
             return Ok(Inserted::QueueFull { queued });
+        }
+        let tenant_queued = inner
+            .jobs
+            .values()
+            .filter(|e| e.record.status == JobStatus::Queued && e.record.tenant == record.tenant)
+            .count() as u64;
+        if tenant_queued >= admit.tenant_max_queued {
+            return Ok(Inserted::TenantQuotaFull { queued: tenant_queued });
         }
         if let Some(key) = key {
             inner.keys.insert(key, record.id);
@@ -215,6 +226,7 @@ impl Store for MemoryStore {
             chunks: Vec::new(),
             end: None,
             bytes: 0,
+            max_running: job.max_running,
         };
         inner.jobs.insert(entry.record.id, entry);
         drop(inner);
@@ -238,7 +250,8 @@ impl Store for MemoryStore {
             .range((std::ops::Bound::Unbounded, upper))
             .rev()
             .map(|(_, e)| &e.record)
-            .filter(|r| query.status.is_none_or(|s| r.status == s));
+            .filter(|r| query.status.is_none_or(|s| r.status == s))
+            .filter(|r| query.tenant.as_ref().is_none_or(|t| r.tenant == *t));
         let records: Vec<JobRecord> = matching.by_ref().take(query.limit).cloned().collect();
         let more = matching.next().is_some();
         let next_cursor = if more { records.last().map(|r| r.id) } else { None };
@@ -317,6 +330,16 @@ impl Store for MemoryStore {
                 .iter()
                 .map(|s| (*s, inner.jobs.values().filter(|e| e.record.status == *s).count() as u64))
                 .collect(),
+            jobs_by_tenant: {
+                let mut counts: BTreeMap<(String, &'static str), (JobStatus, u64)> = BTreeMap::new();
+                for e in inner.jobs.values() {
+                    let slot = counts
+                        .entry((e.record.tenant.clone(), e.record.status.as_str()))
+                        .or_insert((e.record.status, 0));
+                    slot.1 += 1;
+                }
+                counts.into_iter().map(|((tenant, _), (status, n))| (tenant, status, n)).collect()
+            },
             chunk_rows: inner.jobs.values().map(|e| e.chunks.len() as u64).sum(),
             signal_bytes: inner.jobs.values().map(|e| e.bytes).sum(),
             tombstones: inner.tombstones.len() as u64,
@@ -386,16 +409,27 @@ impl Store for MemoryStore {
 
     async fn claim(&self, me: InstanceId, kinds: &[&str]) -> Result<Option<Claimed>, StoreError> {
         let mut inner = self.lock();
-        let Some(id) = inner
-            .jobs
+        let mut running: HashMap<&str, u64> = HashMap::new();
+        // The oldest eligible job of each tenant (the map iterates in id order, oldest first).
+        let mut oldest: HashMap<&str, (JobId, u64)> = HashMap::new();
+        for (id, e) in &inner.jobs {
+            match e.record.status {
+                JobStatus::Running => *running.entry(&e.record.tenant).or_default() += 1,
+                JobStatus::Queued if kinds.contains(&e.record.kind.as_str()) => {
+                    oldest.entry(&e.record.tenant).or_insert((*id, e.max_running));
+                }
+                _ => {}
+            }
+        }
+        let pick = oldest
             .iter()
-            .find(|(_, e)| e.record.status == JobStatus::Queued && kinds.contains(&e.record.kind.as_str()))
-            .map(|(id, _)| *id)
-        else {
-            return Ok(None);
-        };
-        let entry = inner.entry(id)?;
+            .filter(|(tenant, (_, cap))| running.get(*tenant).copied().unwrap_or(0) < *cap)
+            .min_by_key(|(tenant, (id, _))| (inner.turns.get(**tenant).copied(), *id))
+            .map(|(_, (id, _))| *id);
+        let Some(id) = pick else { return Ok(None) };
         let now = now_micros();
+        let entry = inner.entry(id)?;
+        let tenant = entry.record.tenant.clone();
         entry.record.status = JobStatus::Running;
         entry.record.attempt += 1;
         entry.record.started_at.get_or_insert(now);
@@ -406,6 +440,7 @@ impl Store for MemoryStore {
             record: entry.record.clone(),
             payload: entry.payload.clone(),
         };
+        inner.turns.insert(tenant, now);
         drop(inner);
         self.wake([id]);
         Ok(Some(claimed))
@@ -515,5 +550,33 @@ impl Store for MemoryStore {
         drop(inner);
         self.wake(doomed.iter().copied());
         Ok(doomed.len() as u64)
+    }
+
+    async fn deleted_tenant(&self, id: JobId) -> Result<Option<String>, StoreError> {
+        Ok(self.lock().tombstones.get(&id).cloned())
+    }
+
+    async fn create_key(&self, key: &KeyRecord) -> Result<(), StoreError> {
+        let mut inner = self.lock();
+        if inner.api_keys.values().any(|k| k.id == key.id) {
+            return Err(StoreError::Corrupt(format!("key id {} exists", key.id)));
+        }
+        inner.api_keys.insert((key.created_at, key.id.clone()), key.clone());
+        Ok(())
+    }
+
+    async fn key(&self, id: &str) -> Result<Option<KeyRecord>, StoreError> {
+        Ok(self.lock().api_keys.values().find(|k| k.id == id).cloned())
+    }
+
+    async fn keys(&self) -> Result<Vec<KeyRecord>, StoreError> {
+        Ok(self.lock().api_keys.values().cloned().collect())
+    }
+
+    async fn revoke_key(&self, id: &str) -> Result<Option<KeyRecord>, StoreError> {
+        let mut inner = self.lock();
+        let Some(key) = inner.api_keys.values_mut().find(|k| k.id == id) else { return Ok(None) };
+        key.revoked_at.get_or_insert_with(now_micros);
+        Ok(Some(key.clone()))
     }
 }

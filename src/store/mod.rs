@@ -10,6 +10,7 @@
 //! Chunks are insert-only rows per attempt, so a retried attempt never mixes with a dead one's.
 
 mod hub;
+mod keys;
 mod memory;
 mod postgres;
 mod record;
@@ -18,11 +19,12 @@ mod sql;
 mod sqlite;
 
 pub use hub::{Hub, JobWatch, POLL_INTERVAL};
+pub use keys::{KeyRecord, QuotaOverrides, Role};
 pub use memory::MemoryStore;
 pub use postgres::PostgresStore;
 pub use record::{
     AttemptEnd, AttemptRecord, CampaignLink, ChunkRead, DEFAULT_TENANT, IdempotencyTag, JobFailure, JobId, JobRecord,
-    JobStatus, SeriesEnd, SeriesPlan, SolverTotals, StoredChunk,
+    JobStatus, SeriesEnd, SeriesPlan, SolverTotals, StoredChunk, sha256_hex,
 };
 pub use sqlite::SqliteStore;
 
@@ -131,6 +133,18 @@ pub struct NewJobRow {
     pub payload: JobPayload,
     /// Lost attempts after which the job fails instead of being requeued.
     pub max_attempts: u32,
+    /// Jobs of its tenant that may run at once (the submitting key's quota): a claim passes over a
+    /// tenant at its cap.
+    pub max_running: u64,
+}
+
+/// The bounds `insert` checks in the same transaction as the insert.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Admit {
+    /// Jobs the shared queue may hold.
+    pub queue_capacity: u64,
+    /// Queued jobs the job's tenant may have.
+    pub tenant_max_queued: u64,
 }
 
 /// What `insert` did.
@@ -145,6 +159,11 @@ pub enum Inserted {
         /// Jobs waiting now.
         queued: u64,
     },
+    /// The job's tenant has `queued` jobs waiting already, at or over its quota.
+    TenantQuotaFull {
+        /// The tenant's jobs waiting now.
+        queued: u64,
+    },
 }
 
 /// One page of a newest-first listing.
@@ -156,8 +175,9 @@ pub struct Page {
     pub next_cursor: Option<JobId>,
 }
 
-/// A listing request: at most `limit` records strictly older than `cursor`, optionally of one status.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A listing request: at most `limit` records strictly older than `cursor`, optionally of one status
+/// and one tenant.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ListQuery {
     /// Page size.
     pub limit: usize,
@@ -165,6 +185,8 @@ pub struct ListQuery {
     pub cursor: Option<JobId>,
     /// Only this status.
     pub status: Option<JobStatus>,
+    /// Only this tenant's jobs (`None`: every tenant's, for admins).
+    pub tenant: Option<String>,
 }
 
 /// What `cancel` did.
@@ -283,6 +305,8 @@ pub struct Retention {
 pub struct StoreStats {
     /// Jobs by status.
     pub jobs_by_status: Vec<(JobStatus, u64)>,
+    /// Jobs by tenant and status.
+    pub jobs_by_tenant: Vec<(String, JobStatus, u64)>,
     /// Chunk rows held.
     pub chunk_rows: u64,
     /// Bytes of signal held (f32 samples).
@@ -306,9 +330,9 @@ pub trait Store: Send + Sync + 'static {
     /// The notification hub of this process: job changes, new jobs, cancellations.
     fn hub(&self) -> &Arc<Hub>;
 
-    /// Commits a new job unless its tenant's idempotency key is taken (then returns the holder) or the
-    /// shared queue already holds `queue_capacity` jobs.
-    async fn insert(&self, job: NewJobRow, queue_capacity: u64) -> Result<Inserted, StoreError>;
+    /// Commits a new job unless its tenant's idempotency key is taken (then returns the holder), the
+    /// shared queue already holds `admit.queue_capacity` jobs or its tenant `admit.tenant_max_queued`.
+    async fn insert(&self, job: NewJobRow, admit: Admit) -> Result<Inserted, StoreError>;
 
     /// The current record.
     async fn get(&self, id: JobId) -> Result<JobRecord, StoreError>;
@@ -351,7 +375,12 @@ pub trait Store: Send + Sync + 'static {
     /// within `lease`, and removes those instances.
     async fn rescue(&self, lease: Duration) -> Result<RescueReport, StoreError>;
 
-    /// Takes the oldest queued job of one of `kinds` for `me`: status running, attempt + 1.
+    /// The tenant a deleted job belonged to, while its tombstone is remembered.
+    async fn deleted_tenant(&self, id: JobId) -> Result<Option<String>, StoreError>;
+
+    /// Takes a queued job of one of `kinds` for `me` (status running, attempt + 1), round-robin across
+    /// tenants: of the tenants with queued work below their running cap, the one a worker served longest
+    /// ago, and its oldest job.
     async fn claim(&self, me: InstanceId, kinds: &[&str]) -> Result<Option<Claimed>, StoreError>;
 
     /// Jobs `me` runs whose cancellation was asked for (by any replica).
@@ -374,6 +403,19 @@ pub trait Store: Send + Sync + 'static {
 
     /// Deletes finished jobs beyond the retention policy, oldest first, in batches; returns how many.
     async fn expire(&self, retention: &Retention) -> Result<u64, StoreError>;
+
+    /// Stores a new API key; `Duplicate`-free by construction (random ids), so a clash is `Corrupt`.
+    async fn create_key(&self, key: &KeyRecord) -> Result<(), StoreError>;
+
+    /// The key with this id, revoked or not.
+    async fn key(&self, id: &str) -> Result<Option<KeyRecord>, StoreError>;
+
+    /// Every key, oldest first.
+    async fn keys(&self) -> Result<Vec<KeyRecord>, StoreError>;
+
+    /// Revokes a key (from the next request on, on every replica); `None` when there is no such key,
+    /// else the key as it now is (revoking twice keeps the first time).
+    async fn revoke_key(&self, id: &str) -> Result<Option<KeyRecord>, StoreError>;
 }
 
 /// One channel of a job's signal as stored so far, widened to f64, in order; `samples` sizes the buffer.

@@ -6,13 +6,13 @@
 
 use super::rescue::Next;
 use super::sql::{
-    AttemptRow, JobRow, View, chunk_blob, chunk_from_blob, from_json, is_unique_violation, job_columns, parse_status,
-    to_i64, to_json, unavailable,
+    AttemptRow, JobRow, View, chunk_blob, chunk_from_blob, from_json, is_unique_violation, job_columns, key_columns,
+    parse_status, to_i64, to_json, unavailable,
 };
 use super::{
-    AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
-    JobPayload, JobRecord, JobStatus, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page, ProgressUpdate,
-    RescueReport, Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
+    Admit, AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
+    JobPayload, JobRecord, JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page,
+    ProgressUpdate, RescueReport, Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
 };
 use sqlx::postgres::{PgConnectOptions, PgListener, PgPoolOptions, PgRow};
 use sqlx::{PgConnection, PgPool, Row};
@@ -202,13 +202,16 @@ async fn end_attempts(
 /// Deletes a job, its chunks and records its tombstone, inside `tx`.
 async fn drop_job(tx: &mut PgConnection, id: JobId) -> Result<(), StoreError> {
     sqlx::query("DELETE FROM chunks WHERE job_id = $1").bind(id).execute(&mut *tx).await.map_err(unavailable)?;
+    sqlx::query(
+        "INSERT INTO tombstones (id, deleted_at, tenant) SELECT id, $2, tenant FROM jobs WHERE id = $1 \
+         ON CONFLICT (id) DO NOTHING",
+    )
+    .bind(id)
+    .bind(now_micros())
+    .execute(&mut *tx)
+    .await
+    .map_err(unavailable)?;
     sqlx::query("DELETE FROM jobs WHERE id = $1").bind(id).execute(&mut *tx).await.map_err(unavailable)?;
-    sqlx::query("INSERT INTO tombstones (id, deleted_at) VALUES ($1, $2) ON CONFLICT (id) DO NOTHING")
-        .bind(id)
-        .bind(now_micros())
-        .execute(&mut *tx)
-        .await
-        .map_err(unavailable)?;
     notify(tx, JOB_CHANNEL, id.to_string()).await
 }
 
@@ -269,7 +272,7 @@ impl Store for PostgresStore {
         &self.hub
     }
 
-    async fn insert(&self, job: NewJobRow, queue_capacity: u64) -> Result<Inserted, StoreError> {
+    async fn insert(&self, job: NewJobRow, admit: Admit) -> Result<Inserted, StoreError> {
         let r = &job.record;
         let find_existing = async |conn: &mut PgConnection| -> Result<Option<JobRecord>, StoreError> {
             let Some(tag) = &r.idempotency else { return Ok(None) };
@@ -295,8 +298,17 @@ impl Store for PostgresStore {
             .fetch_one(&mut *tx)
             .await
             .map_err(unavailable)?;
-        if queued.max(0) as u64 >= queue_capacity {
+        if queued.max(0) as u64 >= admit.queue_capacity {
             return Ok(Inserted::QueueFull { queued: queued.max(0) as u64 });
+        }
+        let tenant_queued: i64 =
+            sqlx::query_scalar("SELECT count(*) FROM jobs WHERE tenant = $1 AND status = 'queued'")
+                .bind(&r.tenant)
+                .fetch_one(&mut *tx)
+                .await
+                .map_err(unavailable)?;
+        if tenant_queued.max(0) as u64 >= admit.tenant_max_queued {
+            return Ok(Inserted::TenantQuotaFull { queued: tenant_queued.max(0) as u64 });
         }
         let taken: Option<i32> = sqlx::query_scalar("SELECT 1 FROM tombstones WHERE id = $1")
             .bind(r.id)
@@ -309,7 +321,8 @@ impl Store for PostgresStore {
         let inserted = sqlx::query(
             "INSERT INTO jobs (id, kind, tenant, campaign_id, campaign_index, status, created_at, progress, \
              cancel_requested, attempt, max_attempts, payload, view, solver, previous_attempts, idempotency_key, \
-             idempotency_sha256) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17)",
+             idempotency_sha256, max_running) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18)",
         )
         .bind(r.id)
         .bind(&r.kind)
@@ -328,6 +341,7 @@ impl Store for PostgresStore {
         .bind(to_json(&r.previous_attempts)?)
         .bind(r.idempotency.as_ref().map(|t| t.key.clone()))
         .bind(r.idempotency.as_ref().map(|t| t.body_sha256.clone()))
+        .bind(to_i64(job.max_running))
         .execute(&mut *tx)
         .await;
         match inserted {
@@ -366,11 +380,13 @@ impl Store for PostgresStore {
         let rows = sqlx::query(concat!(
             "SELECT ",
             job_columns!(),
-            " FROM jobs WHERE ($1::uuid IS NULL OR id < $1) AND ($2::text IS NULL OR status = $2) ORDER BY id DESC LIMIT $3"
+            " FROM jobs WHERE ($1::uuid IS NULL OR id < $1) AND ($2::text IS NULL OR status = $2) \
+             AND ($4::text IS NULL OR tenant = $4) ORDER BY id DESC LIMIT $3"
         ))
         .bind(query.cursor)
         .bind(query.status.map(|s| s.as_str()))
         .bind(limit as i64 + 1)
+        .bind(query.tenant.as_deref())
         .fetch_all(&self.pool)
         .await
         .map_err(unavailable)?;
@@ -516,6 +532,16 @@ impl Store for PostgresStore {
                 slot.1 = n.max(0) as u64;
             }
         }
+        let by_tenant = sqlx::query("SELECT tenant, status, count(*) AS n FROM jobs GROUP BY tenant, status")
+            .fetch_all(&self.pool)
+            .await
+            .map_err(unavailable)?;
+        let mut jobs_by_tenant = Vec::with_capacity(by_tenant.len());
+        for row in by_tenant {
+            let status = parse_status(&row.try_get::<String, _>("status").map_err(unavailable)?)?;
+            let n: i64 = row.try_get("n").map_err(unavailable)?;
+            jobs_by_tenant.push((row.try_get::<String, _>("tenant").map_err(unavailable)?, status, n.max(0) as u64));
+        }
         let totals = sqlx::query(
             "SELECT (SELECT count(*) FROM chunks) AS chunk_rows, (SELECT COALESCE(sum(bytes), 0)::bigint FROM jobs) \
              AS bytes, (SELECT count(*) FROM tombstones) AS tombstones, (SELECT count(*) FROM instances) AS instances",
@@ -526,6 +552,7 @@ impl Store for PostgresStore {
         let get = |c: &str| totals.try_get::<i64, _>(c).map(|n| n.max(0) as u64).map_err(unavailable);
         Ok(StoreStats {
             jobs_by_status,
+            jobs_by_tenant,
             chunk_rows: get("chunk_rows")?,
             signal_bytes: get("bytes")?,
             tombstones: get("tombstones")?,
@@ -607,8 +634,12 @@ impl Store for PostgresStore {
         let row = sqlx::query(concat!(
             "UPDATE jobs SET status = 'running', attempt = attempt + 1, started_at = COALESCE(started_at, $1), \
              claimed_at = $1, owner = $2, chunks = 0, bytes = 0, progress = 0 \
-             WHERE id = (SELECT id FROM jobs WHERE status = 'queued' AND kind = ANY($3) ORDER BY id LIMIT 1 \
-             FOR UPDATE SKIP LOCKED) RETURNING payload, ",
+             WHERE id = (SELECT j.id FROM jobs j \
+               LEFT JOIN (SELECT tenant, count(*) AS n FROM jobs WHERE status = 'running' GROUP BY tenant) r \
+                 ON r.tenant = j.tenant \
+               LEFT JOIN tenant_turns t ON t.tenant = j.tenant \
+               WHERE j.status = 'queued' AND j.kind = ANY($3) AND COALESCE(r.n, 0) < j.max_running \
+               ORDER BY t.last_claim_at NULLS FIRST, j.id LIMIT 1 FOR UPDATE OF j SKIP LOCKED) RETURNING payload, ",
             job_columns!()
         ))
         .bind(now)
@@ -620,6 +651,15 @@ impl Store for PostgresStore {
         let Some(row) = row else { return Ok(None) };
         let payload: String = row.try_get("payload").map_err(unavailable)?;
         let record = record(&row)?;
+        sqlx::query(
+            "INSERT INTO tenant_turns (tenant, last_claim_at) VALUES ($1, $2) \
+             ON CONFLICT (tenant) DO UPDATE SET last_claim_at = GREATEST(tenant_turns.last_claim_at, excluded.last_claim_at)",
+        )
+        .bind(&record.tenant)
+        .bind(now)
+        .execute(&mut *tx)
+        .await
+        .map_err(unavailable)?;
         notify(&mut tx, JOB_CHANNEL, record.id.to_string()).await?;
         tx.commit().await.map_err(unavailable)?;
         self.wake([record.id]);
@@ -801,4 +841,77 @@ impl Store for PostgresStore {
         .map_err(unavailable)?;
         Ok(deleted)
     }
+
+    async fn deleted_tenant(&self, id: JobId) -> Result<Option<String>, StoreError> {
+        sqlx::query_scalar("SELECT tenant FROM tombstones WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(unavailable)
+    }
+
+    async fn create_key(&self, key: &KeyRecord) -> Result<(), StoreError> {
+        let q = &key.quotas;
+        sqlx::query(
+            "INSERT INTO api_keys (id, tenant, role, name, secret_sha256, created_at, revoked_at, max_queued, \
+             max_running, requests_per_s, burst) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)",
+        )
+        .bind(&key.id)
+        .bind(&key.tenant)
+        .bind(key.role.as_str())
+        .bind(&key.name)
+        .bind(&key.secret_sha256)
+        .bind(key.created_at)
+        .bind(key.revoked_at)
+        .bind(q.max_queued_jobs.map(to_i64))
+        .bind(q.max_running_jobs.map(to_i64))
+        .bind(q.requests_per_s)
+        .bind(q.burst.map(to_i64))
+        .execute(&self.pool)
+        .await
+        .map_err(|e| {
+            if is_unique_violation(&e) {
+                StoreError::Corrupt(format!("key id {} exists", key.id))
+            } else {
+                unavailable(e)
+            }
+        })?;
+        Ok(())
+    }
+
+    async fn key(&self, id: &str) -> Result<Option<KeyRecord>, StoreError> {
+        let row = sqlx::query(concat!("SELECT ", key_columns!(), " FROM api_keys WHERE id = $1"))
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(unavailable)?;
+        row.as_ref().map(key_record).transpose()
+    }
+
+    async fn keys(&self) -> Result<Vec<KeyRecord>, StoreError> {
+        let rows = sqlx::query(concat!("SELECT ", key_columns!(), " FROM api_keys ORDER BY created_at, id"))
+            .fetch_all(&self.pool)
+            .await
+            .map_err(unavailable)?;
+        rows.iter().map(key_record).collect()
+    }
+
+    async fn revoke_key(&self, id: &str) -> Result<Option<KeyRecord>, StoreError> {
+        let row = sqlx::query(concat!(
+            "UPDATE api_keys SET revoked_at = COALESCE(revoked_at, $1) WHERE id = $2 RETURNING ",
+            key_columns!()
+        ))
+        .bind(now_micros())
+        .bind(id)
+        .fetch_optional(&self.pool)
+        .await
+        .map_err(unavailable)?;
+        row.as_ref().map(key_record).transpose()
+    }
+}
+
+fn key_record(row: &PgRow) -> Result<KeyRecord, StoreError> {
+    super::sql::key_record(row, |row| {
+        Ok((row.try_get("created_at").map_err(unavailable)?, row.try_get("revoked_at").map_err(unavailable)?))
+    })
 }

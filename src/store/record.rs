@@ -144,15 +144,18 @@ pub struct IdempotencyTag {
 impl IdempotencyTag {
     /// The tag of `key` for a request whose canonical form is `canonical`.
     pub fn new(key: impl Into<String>, canonical: &[u8]) -> Self {
-        use sha2::Digest;
-        let digest = sha2::Sha256::digest(canonical);
-        let body_sha256 = digest.iter().fold(String::with_capacity(64), |mut hex, byte| {
-            use std::fmt::Write;
-            let _ = write!(hex, "{byte:02x}");
-            hex
-        });
-        Self { key: key.into(), body_sha256 }
+        Self { key: key.into(), body_sha256: sha256_hex(canonical) }
     }
+}
+
+/// SHA-256 of `bytes` as 64 lowercase hex digits (idempotency tags, API key secrets).
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).iter().fold(String::with_capacity(64), |mut hex, byte| {
+        use std::fmt::Write;
+        let _ = write!(hex, "{byte:02x}");
+        hex
+    })
 }
 
 /// Why an attempt ended without finishing its job, so that the job ran again.

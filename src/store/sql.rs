@@ -2,8 +2,8 @@
 //! and the mapping of database errors.
 
 use super::{
-    AttemptRecord, CampaignLink, IdempotencyTag, JobFailure, JobId, JobRecord, JobStatus, SeriesEnd, SeriesPlan,
-    SolverTotals, StoreError, StoredChunk,
+    AttemptRecord, CampaignLink, IdempotencyTag, JobFailure, JobId, JobRecord, JobStatus, KeyRecord, QuotaOverrides,
+    Role, SeriesEnd, SeriesPlan, SolverTotals, StoreError, StoredChunk,
 };
 use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
@@ -18,6 +18,47 @@ macro_rules! job_columns {
     };
 }
 pub(crate) use job_columns;
+
+/// The columns of an API key row, in the order both backends' decoders read them.
+macro_rules! key_columns {
+    () => {
+        "id, tenant, role, name, secret_sha256, created_at, revoked_at, max_queued, max_running, requests_per_s, burst"
+    };
+}
+pub(crate) use key_columns;
+
+/// An API key row's columns but its two times, which each backend stores in its own way; `times`
+/// decodes those (created, revoked).
+pub(crate) fn key_record<'r, R, T>(row: &'r R, times: T) -> Result<KeyRecord, StoreError>
+where
+    R: sqlx::Row,
+    &'static str: sqlx::ColumnIndex<R>,
+    String: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
+    Option<i64>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
+    Option<f64>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
+    T: FnOnce(&'r R) -> Result<(DateTime<Utc>, Option<DateTime<Utc>>), StoreError>,
+{
+    let text = |c: &'static str| row.try_get::<String, _>(c).map_err(unavailable);
+    let count =
+        |c: &'static str| row.try_get::<Option<i64>, _>(c).map(|v| v.map(|n| n.max(0) as u64)).map_err(unavailable);
+    let role = text("role")?;
+    let (created_at, revoked_at) = times(row)?;
+    Ok(KeyRecord {
+        id: text("id")?,
+        tenant: text("tenant")?,
+        role: Role::parse(&role).ok_or_else(|| StoreError::Corrupt(format!("key role {role:?}")))?,
+        name: text("name")?,
+        secret_sha256: text("secret_sha256")?,
+        created_at,
+        revoked_at,
+        quotas: QuotaOverrides {
+            max_queued_jobs: count("max_queued")?,
+            max_running_jobs: count("max_running")?,
+            requests_per_s: row.try_get::<Option<f64>, _>("requests_per_s").map_err(unavailable)?,
+            burst: count("burst")?,
+        },
+    })
+}
 
 /// The parts of a record that never change after insert, stored as one JSON document.
 #[derive(Debug, Serialize, Deserialize)]

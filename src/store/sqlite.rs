@@ -6,13 +6,13 @@
 
 use super::rescue::Next;
 use super::sql::{
-    AttemptRow, JobRow, View, chunk_blob, chunk_from_blob, is_unique_violation, job_columns, to_i64, to_json,
-    unavailable,
+    AttemptRow, JobRow, View, chunk_blob, chunk_from_blob, is_unique_violation, job_columns, key_columns, to_i64,
+    to_json, unavailable,
 };
 use super::{
-    AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
-    JobPayload, JobRecord, JobStatus, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page, ProgressUpdate,
-    RescueReport, Retention, Store, StoreError, StoreStats, StoredChunk, now_micros,
+    Admit, AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
+    JobPayload, JobRecord, JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page,
+    ProgressUpdate, RescueReport, Retention, Store, StoreError, StoreStats, StoredChunk, now_micros,
 };
 use chrono::{DateTime, Utc};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
@@ -32,7 +32,8 @@ pub struct SqliteStore {
     hub: Arc<Hub>,
     path: PathBuf,
     // Held for the store's life: the OS releases it when the process dies, however it dies.
-    _lock: std::fs::File,
+    // (None for the administration commands, which run beside the server.)
+    _lock: Option<std::fs::File>,
 }
 
 fn micros(t: DateTime<Utc>) -> i64 {
@@ -109,11 +110,21 @@ impl SqliteStore {
     /// Opens (creating it and its folder on first use) the store at `path`, applies the migrations,
     /// and takes its lock; `readers` connections serve reads.
     pub async fn open(path: &Path, readers: u32) -> Result<Self, OpenError> {
+        Self::open_with(path, readers, true).await
+    }
+
+    /// Opens the store without its process lock, beside a running server: for administration commands
+    /// (`spall keys`) that write a few rows, never claim jobs, and rely on SQLite's own locking.
+    pub async fn open_for_tools(path: &Path) -> Result<Self, OpenError> {
+        Self::open_with(path, 1, false).await
+    }
+
+    async fn open_with(path: &Path, readers: u32, exclusive: bool) -> Result<Self, OpenError> {
         if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(folder)
                 .map_err(|e| OpenError::Io { path: folder.display().to_string(), reason: e.to_string() })?;
         }
-        let lock = lock_file(path)?;
+        let lock = if exclusive { Some(lock_file(path)?) } else { None };
         let db = |e: sqlx::Error| OpenError::Database { backend: "sqlite", reason: e.to_string() };
         let options = SqliteConnectOptions::new()
             .filename(path)
@@ -173,13 +184,15 @@ impl SqliteStore {
 async fn drop_job(tx: &mut SqliteConnection, id: JobId, now: i64) -> Result<(), StoreError> {
     let text = id.to_string();
     sqlx::query("DELETE FROM chunks WHERE job_id = ?").bind(&text).execute(&mut *tx).await.map_err(unavailable)?;
+    sqlx::query(
+        "INSERT OR REPLACE INTO tombstones (id, deleted_at, tenant) SELECT id, ?, tenant FROM jobs WHERE id = ?",
+    )
+    .bind(now)
+    .bind(&text)
+    .execute(&mut *tx)
+    .await
+    .map_err(unavailable)?;
     sqlx::query("DELETE FROM jobs WHERE id = ?").bind(&text).execute(&mut *tx).await.map_err(unavailable)?;
-    sqlx::query("INSERT OR REPLACE INTO tombstones (id, deleted_at) VALUES (?, ?)")
-        .bind(&text)
-        .bind(now)
-        .execute(&mut *tx)
-        .await
-        .map_err(unavailable)?;
     Ok(())
 }
 
@@ -283,7 +296,7 @@ impl Store for SqliteStore {
         &self.hub
     }
 
-    async fn insert(&self, job: NewJobRow, queue_capacity: u64) -> Result<Inserted, StoreError> {
+    async fn insert(&self, job: NewJobRow, admit: Admit) -> Result<Inserted, StoreError> {
         let r = &job.record;
         let mut tx = self.begin().await?;
         if let Some(tag) = &r.idempotency {
@@ -302,8 +315,16 @@ impl Store for SqliteStore {
             .fetch_one(&mut *tx)
             .await
             .map_err(unavailable)?;
-        if queued as u64 >= queue_capacity {
+        if queued as u64 >= admit.queue_capacity {
             return Ok(Inserted::QueueFull { queued: queued as u64 });
+        }
+        let tenant_queued: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs WHERE tenant = ? AND status = 'queued'")
+            .bind(&r.tenant)
+            .fetch_one(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        if tenant_queued.max(0) as u64 >= admit.tenant_max_queued {
+            return Ok(Inserted::TenantQuotaFull { queued: tenant_queued.max(0) as u64 });
         }
         let taken: Option<i64> = sqlx::query_scalar("SELECT 1 FROM tombstones WHERE id = ?")
             .bind(r.id.to_string())
@@ -316,7 +337,7 @@ impl Store for SqliteStore {
         let inserted = sqlx::query(
             "INSERT INTO jobs (id, kind, tenant, campaign_id, campaign_index, status, created_at, progress, \
              cancel_requested, attempt, max_attempts, payload, view, solver, previous_attempts, idempotency_key, \
-             idempotency_sha256) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             idempotency_sha256, max_running) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(r.id.to_string())
         .bind(&r.kind)
@@ -335,6 +356,7 @@ impl Store for SqliteStore {
         .bind(to_json(&r.previous_attempts)?)
         .bind(r.idempotency.as_ref().map(|t| t.key.clone()))
         .bind(r.idempotency.as_ref().map(|t| t.body_sha256.clone()))
+        .bind(to_i64(job.max_running))
         .execute(&mut *tx)
         .await;
         match inserted {
@@ -364,11 +386,13 @@ impl Store for SqliteStore {
         let rows = sqlx::query(concat!(
             "SELECT ",
             job_columns!(),
-            " FROM jobs WHERE (?1 IS NULL OR id < ?1) AND (?2 IS NULL OR status = ?2) ORDER BY id DESC LIMIT ?3"
+            " FROM jobs WHERE (?1 IS NULL OR id < ?1) AND (?2 IS NULL OR status = ?2) AND (?4 IS NULL OR tenant = ?4) \
+             ORDER BY id DESC LIMIT ?3"
         ))
         .bind(query.cursor.map(|c| c.to_string()))
         .bind(query.status.map(|s| s.as_str()))
         .bind(limit as i64 + 1)
+        .bind(query.tenant.as_deref())
         .fetch_all(&self.reader)
         .await
         .map_err(unavailable)?;
@@ -513,6 +537,16 @@ impl Store for SqliteStore {
                 slot.1 = n.max(0) as u64;
             }
         }
+        let by_tenant = sqlx::query("SELECT tenant, status, count(*) AS n FROM jobs GROUP BY tenant, status")
+            .fetch_all(&self.reader)
+            .await
+            .map_err(unavailable)?;
+        let mut jobs_by_tenant = Vec::with_capacity(by_tenant.len());
+        for row in by_tenant {
+            let status = super::sql::parse_status(&row.try_get::<String, _>("status").map_err(unavailable)?)?;
+            let n: i64 = row.try_get("n").map_err(unavailable)?;
+            jobs_by_tenant.push((row.try_get::<String, _>("tenant").map_err(unavailable)?, status, n.max(0) as u64));
+        }
         let totals = sqlx::query(
             "SELECT (SELECT count(*) FROM chunks) AS chunk_rows, (SELECT COALESCE(sum(bytes), 0) FROM jobs) AS bytes, \
              (SELECT count(*) FROM tombstones) AS tombstones, (SELECT count(*) FROM instances) AS instances",
@@ -523,6 +557,7 @@ impl Store for SqliteStore {
         let get = |c: &str| totals.try_get::<i64, _>(c).map(|n| n.max(0) as u64).map_err(unavailable);
         Ok(StoreStats {
             jobs_by_status,
+            jobs_by_tenant,
             chunk_rows: get("chunk_rows")?,
             signal_bytes: get("bytes")?,
             tombstones: get("tombstones")?,
@@ -607,8 +642,14 @@ impl Store for SqliteStore {
         let row = sqlx::query(concat!(
             "UPDATE jobs SET status = 'running', attempt = attempt + 1, started_at = COALESCE(started_at, ?1), \
              claimed_at = ?1, owner = ?2, chunks = 0, bytes = 0, progress = 0 \
-             WHERE id = (SELECT id FROM jobs WHERE status = 'queued' AND kind IN (SELECT value FROM json_each(?3)) \
-             ORDER BY id LIMIT 1) RETURNING payload, ",
+             WHERE id = (SELECT c.id FROM \
+               (SELECT tenant, min(id) AS id, max_running FROM jobs \
+                WHERE status = 'queued' AND kind IN (SELECT value FROM json_each(?3)) GROUP BY tenant) c \
+               LEFT JOIN (SELECT tenant, count(*) AS n FROM jobs WHERE status = 'running' GROUP BY tenant) r \
+                 ON r.tenant = c.tenant \
+               LEFT JOIN tenant_turns t ON t.tenant = c.tenant \
+               WHERE COALESCE(r.n, 0) < c.max_running \
+               ORDER BY COALESCE(t.last_claim_at, 0), c.id LIMIT 1) RETURNING payload, ",
             job_columns!()
         ))
         .bind(now)
@@ -620,6 +661,15 @@ impl Store for SqliteStore {
         let Some(row) = row else { return Ok(None) };
         let payload: String = row.try_get("payload").map_err(unavailable)?;
         let record = record(&row)?;
+        sqlx::query(
+            "INSERT INTO tenant_turns (tenant, last_claim_at) VALUES (?, ?) \
+             ON CONFLICT (tenant) DO UPDATE SET last_claim_at = excluded.last_claim_at",
+        )
+        .bind(&record.tenant)
+        .bind(now)
+        .execute(&mut *tx)
+        .await
+        .map_err(unavailable)?;
         tx.commit().await.map_err(unavailable)?;
         self.wake([record.id]);
         Ok(Some(Claimed {
@@ -798,4 +848,77 @@ impl Store for SqliteStore {
         .map_err(unavailable)?;
         Ok(deleted)
     }
+
+    async fn deleted_tenant(&self, id: JobId) -> Result<Option<String>, StoreError> {
+        sqlx::query_scalar("SELECT tenant FROM tombstones WHERE id = ?")
+            .bind(id.to_string())
+            .fetch_optional(&self.reader)
+            .await
+            .map_err(unavailable)
+    }
+
+    async fn create_key(&self, key: &KeyRecord) -> Result<(), StoreError> {
+        let q = &key.quotas;
+        sqlx::query(
+            "INSERT INTO api_keys (id, tenant, role, name, secret_sha256, created_at, revoked_at, max_queued, \
+             max_running, requests_per_s, burst) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(&key.id)
+        .bind(&key.tenant)
+        .bind(key.role.as_str())
+        .bind(&key.name)
+        .bind(&key.secret_sha256)
+        .bind(micros(key.created_at))
+        .bind(key.revoked_at.map(micros))
+        .bind(q.max_queued_jobs.map(to_i64))
+        .bind(q.max_running_jobs.map(to_i64))
+        .bind(q.requests_per_s)
+        .bind(q.burst.map(to_i64))
+        .execute(&self.writer)
+        .await
+        .map_err(|e| {
+            if is_unique_violation(&e) {
+                StoreError::Corrupt(format!("key id {} exists", key.id))
+            } else {
+                unavailable(e)
+            }
+        })?;
+        Ok(())
+    }
+
+    async fn key(&self, id: &str) -> Result<Option<KeyRecord>, StoreError> {
+        let row = sqlx::query(concat!("SELECT ", key_columns!(), " FROM api_keys WHERE id = ?"))
+            .bind(id)
+            .fetch_optional(&self.reader)
+            .await
+            .map_err(unavailable)?;
+        row.as_ref().map(key_record).transpose()
+    }
+
+    async fn keys(&self) -> Result<Vec<KeyRecord>, StoreError> {
+        let rows = sqlx::query(concat!("SELECT ", key_columns!(), " FROM api_keys ORDER BY created_at, id"))
+            .fetch_all(&self.reader)
+            .await
+            .map_err(unavailable)?;
+        rows.iter().map(key_record).collect()
+    }
+
+    async fn revoke_key(&self, id: &str) -> Result<Option<KeyRecord>, StoreError> {
+        let row = sqlx::query(concat!(
+            "UPDATE api_keys SET revoked_at = COALESCE(revoked_at, ?) WHERE id = ? RETURNING ",
+            key_columns!()
+        ))
+        .bind(micros(now_micros()))
+        .bind(id)
+        .fetch_optional(&self.writer)
+        .await
+        .map_err(unavailable)?;
+        row.as_ref().map(key_record).transpose()
+    }
+}
+
+fn key_record(row: &SqliteRow) -> Result<KeyRecord, StoreError> {
+    super::sql::key_record(row, |row| {
+        Ok((from_micros(row.try_get("created_at").map_err(unavailable)?)?, opt_time(row, "revoked_at")?))
+    })
 }

@@ -102,3 +102,25 @@ pub async fn fresh(backend: Backend, test: &str) -> Option<TestStore> {
         }
     }
 }
+
+/// Runs `test` on a fresh store of `backend` and cleans it up; returns at once (skipping) when the
+/// backend is PostgreSQL and none is configured.
+pub async fn run_on<F, Fut>(backend: Backend, name: &str, test: F)
+where
+    F: FnOnce(TestStore) -> Fut,
+    Fut: std::future::Future<Output = TestStore>,
+{
+    let Some(store) = fresh(backend, name).await else { return };
+    test(store).await.cleanup().await;
+}
+
+/// Runs each `$test(TestStore) -> TestStore` once per backend, as three tests in modules `memory`,
+/// `sqlite` and `postgres`.
+#[macro_export]
+macro_rules! per_backend {
+    ($($test:ident),* $(,)?) => {
+        mod memory { $( #[tokio::test(flavor = "multi_thread", worker_threads = 2)] async fn $test() { $crate::common::stores::run_on($crate::common::stores::Backend::Memory, stringify!($test), super::$test).await } )* }
+        mod sqlite { $( #[tokio::test(flavor = "multi_thread", worker_threads = 2)] async fn $test() { $crate::common::stores::run_on($crate::common::stores::Backend::Sqlite, stringify!($test), super::$test).await } )* }
+        mod postgres { $( #[tokio::test(flavor = "multi_thread", worker_threads = 2)] async fn $test() { $crate::common::stores::run_on($crate::common::stores::Backend::Postgres, stringify!($test), super::$test).await } )* }
+    };
+}

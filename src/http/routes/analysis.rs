@@ -72,11 +72,12 @@ fn spectrum_pointer(e: &SignalError) -> Option<String> {
 )]
 pub async fn get_spectrum(
     State(app): State<AppState>,
+    principal: crate::auth::Principal,
     Path(id): Path<String>,
     Params(params): Params<SpectrumParams>,
 ) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
-    let record = app.store().get(id).await?;
+    let record = crate::http::auth::visible_job(&app, &principal, id).await?;
     let request = validate(&params, &record)?;
     if record.status != JobStatus::Succeeded {
         return Err(ApiError::JobConflict {

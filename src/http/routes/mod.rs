@@ -2,5 +2,6 @@
 
 pub mod analysis;
 pub mod catalog;
+pub mod keys;
 pub mod ops;
 pub mod simulations;

@@ -1,5 +1,7 @@
 //! `/v1/simulations`: create (validate, enqueue), list, status, cancel/delete, series, events.
 
+use crate::auth::Principal;
+use crate::http::auth::visible_job;
 use crate::http::error::ApiError;
 use crate::http::events::{follow_events, last_possible_event_id};
 use crate::http::extract::{JsonBody, Params, QueryParams, parse_job_id};
@@ -11,7 +13,7 @@ use crate::http::state::AppState;
 use crate::http::views::{SimulationList, SimulationStatus};
 use crate::jobs::{CancelOutcome, NewJob, SimulationJob, Submitted};
 use crate::sim::{SimulationRequest, normalize};
-use crate::store::{ChunkRead, DEFAULT_TENANT, IdempotencyTag, JobStatus, ListQuery, SeriesEnd, SeriesPlan};
+use crate::store::{ChunkRead, IdempotencyTag, JobStatus, ListQuery, SeriesEnd, SeriesPlan};
 use crate::validation::FieldError;
 use axum::Json;
 use axum::extract::{Path, State};
@@ -71,7 +73,9 @@ fn accepted(record: &crate::store::JobRecord, replayed: bool) -> Response {
         (status = 413, description = "Body (or its declared Content-Length) larger than server.body_limit_bytes", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Content-Type is not application/json", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid fields, unknown fields, a limit exceeded, or an Idempotency-Key reused with another body", body = Problem, content_type = "application/problem+json"),
-        (status = 429, description = "Queue full; retry after Retry-After seconds", body = Problem, content_type = "application/problem+json",
+        (status = 429, description = "The shared queue is full (limit_name jobs.queue_capacity), the tenant has as many \
+            jobs waiting as its quota allows (auth.quotas.max_queued_jobs) or is over its request rate \
+            (auth.quotas.requests_per_s); retry after Retry-After seconds", body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u64, description = "Seconds"))),
         (status = 503, description = "Shutting down: running jobs finish, new ones are refused; retry after \
             Retry-After seconds (another instance)", body = Problem, content_type = "application/problem+json",
@@ -80,6 +84,7 @@ fn accepted(record: &crate::store::JobRecord, replayed: bool) -> Response {
 )]
 pub async fn create_simulation(
     State(app): State<AppState>,
+    principal: Principal,
     headers: HeaderMap,
     body: JsonBody<SimulationRequest>,
 ) -> Result<Response, ApiError> {
@@ -113,12 +118,17 @@ pub async fn create_simulation(
         plan,
         run: serde_json::to_value(&simulation.plan).map_err(internal)?,
         idempotency: tag,
-        tenant: DEFAULT_TENANT.to_string(),
+        tenant: principal.tenant.clone(),
+        quota: principal.job_quota(),
         campaign: None,
         data: SimulationJob { request: simulation.request, chunk_samples: app.config().jobs.chunk_samples },
     };
     match app.queue().submit(job).await.map_err(|e| ApiError::from_submit(e, retry_after_s))? {
-        Submitted::Created(record) => Ok(accepted(&record, false)),
+        Submitted::Created(record) => {
+            tracing::info!(target: "audit", action = "create", tenant = %principal.tenant, key = principal.key_label(),
+                job = %record.id, "simulation created");
+            Ok(accepted(&record, false))
+        }
         Submitted::Existing(record) => Ok(accepted(&record, true)),
     }
 }
@@ -154,6 +164,7 @@ impl QueryParams for ListParams {
 )]
 pub async fn list_simulations(
     State(app): State<AppState>,
+    principal: Principal,
     Params(params): Params<ListParams>,
 ) -> Result<Json<SimulationList>, ApiError> {
     let limit = params.limit.unwrap_or(DEFAULT_PAGE);
@@ -172,7 +183,8 @@ pub async fn list_simulations(
             }])
         })?),
     };
-    let page = app.store().list(&ListQuery { limit, cursor, status: params.status }).await?;
+    let query = ListQuery { limit, cursor, status: params.status, tenant: principal.tenant_filter() };
+    let page = app.store().list(&query).await?;
     Ok(Json(SimulationList {
         items: page.records.iter().map(SimulationStatus::of).collect(),
         next_cursor: page.next_cursor,
@@ -192,10 +204,11 @@ pub async fn list_simulations(
 )]
 pub async fn get_simulation(
     State(app): State<AppState>,
+    principal: Principal,
     Path(id): Path<String>,
 ) -> Result<Json<SimulationStatus>, ApiError> {
     let id = parse_job_id(&id)?;
-    Ok(Json(SimulationStatus::of(&app.store().get(id).await?)))
+    Ok(Json(SimulationStatus::of(&visible_job(&app, &principal, id).await?)))
 }
 
 /// Cancels a queued or running simulation, or deletes a finished one.
@@ -211,9 +224,21 @@ pub async fn get_simulation(
         (status = 410, description = "Already deleted or evicted", body = Problem, content_type = "application/problem+json"),
     )
 )]
-pub async fn delete_simulation(State(app): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+pub async fn delete_simulation(
+    State(app): State<AppState>,
+    principal: Principal,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
-    Ok(match app.queue().cancel(id).await? {
+    visible_job(&app, &principal, id).await?;
+    let outcome = app.queue().cancel(id).await?;
+    let action = match outcome {
+        CancelOutcome::Cancelled(_) | CancelOutcome::Stopping(_) => "cancel",
+        CancelOutcome::Deleted => "delete",
+    };
+    tracing::info!(target: "audit", action, tenant = %principal.tenant, key = principal.key_label(), job = %id,
+        "simulation {action}");
+    Ok(match outcome {
         CancelOutcome::Cancelled(r) => (StatusCode::OK, Json(SimulationStatus::of(&r))).into_response(),
         CancelOutcome::Stopping(r) => (StatusCode::ACCEPTED, Json(SimulationStatus::of(&r))).into_response(),
         CancelOutcome::Deleted => {
@@ -266,11 +291,12 @@ impl QueryParams for SeriesParams {}
 )]
 pub async fn get_series(
     State(app): State<AppState>,
+    principal: Principal,
     Path(id): Path<String>,
     Params(params): Params<SeriesParams>,
 ) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
-    let record = app.store().get(id).await?;
+    let record = visible_job(&app, &principal, id).await?;
     let format = params.format.unwrap_or_default();
     let selection = Selection::of(&record, params.channels.as_deref(), params.start_s, params.end_s)?;
     let store = app.store().clone();
@@ -360,12 +386,13 @@ impl QueryParams for EventsParams {}
 )]
 pub async fn get_events(
     State(app): State<AppState>,
+    principal: Principal,
     Path(id): Path<String>,
     Params(EventsParams {}): Params<EventsParams>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
-    app.store().get(id).await?;
+    visible_job(&app, &principal, id).await?;
     let bad_id = |message: String| ApiError::InvalidParameter(FieldError { pointer: "/Last-Event-ID".into(), message });
     let last = match headers.get("last-event-id") {
         None => 0,
