@@ -68,6 +68,55 @@ impl FaultFrequencies {
     }
 }
 
+/// The smallest and largest value of a quantity over a record.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct ValueRange {
+    /// Smallest value.
+    pub min: f64,
+    /// Largest value.
+    pub max: f64,
+}
+
+/// The characteristic frequencies of a record whose speed varies (MODEL.md §9): each a range over
+/// the record, in Hz; the orders do not depend on the speed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct FaultFrequencyRanges {
+    /// Shaft speed (rpm).
+    pub shaft_speed_rpm: ValueRange,
+    /// Shaft rotation frequency f_r (Hz).
+    pub shaft_hz: ValueRange,
+    /// Fundamental train (cage) frequency (Hz).
+    pub ftf_hz: ValueRange,
+    /// Ball pass frequency, outer race (Hz).
+    pub bpfo_hz: ValueRange,
+    /// Ball pass frequency, inner race (Hz).
+    pub bpfi_hz: ValueRange,
+    /// Ball spin frequency (Hz).
+    pub bsf_hz: ValueRange,
+    /// Twice the ball spin frequency (Hz).
+    pub two_bsf_hz: ValueRange,
+    /// The frequencies as multiples of the shaft frequency: fixed lines in an order spectrum.
+    pub orders: FaultOrders,
+}
+
+impl FaultFrequencyRanges {
+    /// The ranges for shaft speeds from `min_rpm` to `max_rpm` (every frequency is proportional to the speed).
+    pub fn between_rpm(geometry: &Geometry, min_rpm: f64, max_rpm: f64) -> Self {
+        let (lo, hi) = (FaultFrequencies::at_rpm(geometry, min_rpm), FaultFrequencies::at_rpm(geometry, max_rpm));
+        let r = |a: f64, b: f64| ValueRange { min: a, max: b };
+        Self {
+            shaft_speed_rpm: r(lo.shaft_speed_rpm, hi.shaft_speed_rpm),
+            shaft_hz: r(lo.shaft_hz, hi.shaft_hz),
+            ftf_hz: r(lo.ftf_hz, hi.ftf_hz),
+            bpfo_hz: r(lo.bpfo_hz, hi.bpfo_hz),
+            bpfi_hz: r(lo.bpfi_hz, hi.bpfi_hz),
+            bsf_hz: r(lo.bsf_hz, hi.bsf_hz),
+            two_bsf_hz: r(lo.two_bsf_hz, hi.two_bsf_hz),
+            orders: lo.orders,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -76,7 +76,10 @@ impl BearingModel {
         let r_b = g.ball_radius_m();
         let r_in = g.inner_race_radius_m();
         let r_out = g.outer_race_radius_m();
-        let omega_s = params.shaft_speed_rad_per_s;
+        let omega_s = params.variable_speed.as_ref().map_or(params.shaft_speed_rad_per_s, |s| s.initial_rate());
+        if params.variable_speed.is_some() {
+            non_negative("variable_speed", omega_s)?;
+        }
         let constants = Constants {
             balls: g.balls as usize,
             ball_radius: r_b,
@@ -90,6 +93,7 @@ impl BearingModel {
             ball_mass: params.ball_mass_kg.unwrap_or_else(|| g.ball_mass_kg()),
             support_damping: params.support_damping_n_s_per_m,
             cage_rate: 0.5 * omega_s * (1.0 - g.diameter_ratio()),
+            cage_ratio: 0.5 * (1.0 - g.diameter_ratio()),
             shaft_rate: omega_s,
             load_x: params.radial_load_n * params.load_angle_rad.cos(),
             load_y: params.radial_load_n * params.load_angle_rad.sin(),
@@ -213,7 +217,7 @@ impl BearingModel {
             .slip
             .filter(|s| s.fraction > 0.0)
             .map(|s| Slip::new(self.constants.balls, self.constants.cage_rate, s.fraction, s.seed));
-        BearingSystem::new(self.constants, defect, slip)
+        BearingSystem::new(self.constants, defect, slip, self.params.variable_speed.clone())
     }
 }
 

@@ -161,13 +161,22 @@ pub struct CageAngles {
     /// alphadot_j (rad/s).
     pub rate: Vec<f64>,
     time: f64,
+    /// The cage angle of the last variable-speed update (rad).
+    cage_angle: f64,
 }
 
 impl CageAngles {
     /// `balls` balls evenly spaced from `cage_angle_rad`, turning at `cage_rate` (rad/s).
     pub fn new(balls: usize, cage_rate: f64, cage_angle_rad: f64) -> Self {
         let base = (0..balls).map(|j| cage_angle_rad + TAU * j as f64 / balls as f64).collect();
-        Self { cage_rate, base, angles: RotatingAngles::new(balls), rate: vec![cage_rate; balls], time: 0.0 }
+        Self {
+            cage_rate,
+            base,
+            angles: RotatingAngles::new(balls),
+            rate: vec![cage_rate; balls],
+            time: 0.0,
+            cage_angle: 0.0,
+        }
     }
 
     /// The cage speed omega_c (rad/s).
@@ -201,6 +210,26 @@ impl CageAngles {
         }
         self.time = t;
     }
+
+    /// Moves to the cage angle `cage_angle` (rad, the integrated ((1 - g)/2) Phi_s of MODEL.md
+    /// §9) turning at `cage_rate` (rad/s); `offsets` add the slip jitter.
+    pub fn update_variable(&mut self, cage_angle: f64, cage_rate: f64, offsets: Option<(&[f64], &[f64])>) {
+        let base = &self.base;
+        match offsets {
+            Some((offset, offset_rate)) => {
+                self.angles.set(|j| cage_angle + base[j] + offset[j]);
+                for (rate, offset) in self.rate.iter_mut().zip(offset_rate) {
+                    *rate = cage_rate + offset;
+                }
+            }
+            None => {
+                let increment = cage_angle - self.cage_angle;
+                self.angles.set_common_offset(increment, cage_angle, base);
+                self.rate.fill(cage_rate);
+            }
+        }
+        self.cage_angle = cage_angle;
+    }
 }
 
 /// One rotating phase omega t + phase0 (the shaft: unbalance and inner-race defect).
@@ -220,6 +249,13 @@ impl Phase {
     /// Moves to time `t`; returns (angle, cos, sin).
     pub fn update(&mut self, t: f64) -> (f64, f64, f64) {
         let a = self.rate * t + self.phase0;
+        self.angle.set(|_| a);
+        (self.angle.angle[0], self.angle.cos[0], self.angle.sin[0])
+    }
+
+    /// Moves to `angle` + phase0 for an integrated shaft angle `angle` (rad); returns (angle, cos, sin).
+    pub fn update_angle(&mut self, angle: f64) -> (f64, f64, f64) {
+        let a = angle + self.phase0;
         self.angle.set(|_| a);
         (self.angle.angle[0], self.angle.cos[0], self.angle.sin[0])
     }

@@ -18,6 +18,7 @@ pub mod lanes;
 pub mod params;
 pub mod random;
 pub mod slip;
+pub mod speed;
 pub mod system;
 
 pub use bearing_model::BearingModel;
@@ -28,6 +29,7 @@ pub use params::{
     DefectLocation, DefectParams, DefectProfile, ImpactModel, ImpactModelKind, ModelParams, SlipParams,
     rpm_to_rad_per_s,
 };
+pub use speed::{SpeedProfile, SpeedSample, SpeedSchedule};
 pub use system::{BearingSystem, FIRST_BALL, RING_X, RING_Y};
 #[cfg(test)]
 mod dynamic_tests;

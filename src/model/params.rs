@@ -4,6 +4,7 @@
 //! these values, and [`BearingModel::new`](super::BearingModel::new) checks every one of them.
 
 use super::evolution::SizeLaw;
+use super::speed::SpeedSchedule;
 use crate::bearing::Geometry;
 use std::f64::consts::PI;
 
@@ -173,6 +174,9 @@ pub struct ModelParams {
     pub defect: Option<DefectParams>,
     /// Ball-angle jitter; `None` or fraction 0 for a rigid cage.
     pub slip: Option<SlipParams>,
+    /// A varying shaft speed (MODEL.md §9); `None` holds `shaft_speed_rad_per_s`. When given, its
+    /// speed at t = 0 replaces `shaft_speed_rad_per_s` (the static start is solved there).
+    pub variable_speed: Option<SpeedSchedule>,
 }
 
 impl ModelParams {
@@ -194,6 +198,7 @@ impl ModelParams {
             cage_angle_rad: 0.0,
             defect: None,
             slip: None,
+            variable_speed: None,
         }
     }
 }

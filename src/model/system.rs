@@ -14,6 +14,7 @@ use super::evolution::{SizeLaw, SizeSample};
 use super::lanes::{F8, Real};
 use super::params::DefectLocation;
 use super::slip::Slip;
+use super::speed::{SpeedSample, SpeedSchedule};
 use crate::solver::{NewtonWeights, SecondOrderSystem, SystemError, x86_64_v3_available};
 use std::f64::consts::PI;
 
@@ -39,6 +40,8 @@ pub(crate) struct Constants {
     pub ball_mass: f64,
     pub support_damping: f64,
     pub cage_rate: f64,
+    /// omega_c / omega_s = (1 - g)/2: the cage angle is this times the shaft angle.
+    pub cage_ratio: f64,
     pub shaft_rate: f64,
     pub load_x: f64,
     pub load_y: f64,
@@ -178,6 +181,10 @@ pub struct BearingSystem {
     pub(crate) cage: CageAngles,
     shaft: Phase,
     slip: Option<Slip>,
+    /// A varying speed (MODEL.md §9); `None` keeps the constant-speed path, bit for bit.
+    speed: Option<SpeedSchedule>,
+    /// The speed at the last frame (variable speed only).
+    speed_now: SpeedSample,
     slip_offset: Vec<f64>,
     slip_rate: Vec<f64>,
     spin_origin: f64,
@@ -400,7 +407,12 @@ fn ball_loop<const TANGENT: bool>(
 
 impl BearingSystem {
     /// A system at rest with no evaluation yet; `defect` and `slip` as resolved by the model.
-    pub(crate) fn new(k: Constants, defect: Option<DefectRuntime>, slip: Option<Slip>) -> Self {
+    pub(crate) fn new(
+        k: Constants,
+        defect: Option<DefectRuntime>,
+        slip: Option<Slip>,
+        speed: Option<SpeedSchedule>,
+    ) -> Self {
         let n = k.balls;
         let mut mass = vec![k.ball_mass; n + 2];
         mass[RING_X] = k.ring_mass;
@@ -411,6 +423,8 @@ impl BearingSystem {
             cage: CageAngles::new(n, k.cage_rate, k.cage_angle),
             shaft: Phase::new(k.shaft_rate, 0.0),
             slip,
+            speed,
+            speed_now: SpeedSample { angle_rad: 0.0, rate_rad_per_s: k.shaft_rate, acceleration_rad_per_s2: 0.0 },
             slip_offset: vec![0.0; n],
             slip_rate: vec![0.0; n],
             spin_origin: 0.0,
@@ -480,6 +494,16 @@ impl BearingSystem {
         &self.scratch.edge_load
     }
 
+    /// The shaft speed omega_s (rad/s) at the last frame.
+    pub fn shaft_rate_rad_per_s(&self) -> f64 {
+        if self.speed.is_some() { self.speed_now.rate_rad_per_s } else { self.k.shaft_rate }
+    }
+
+    /// The integrated shaft angle Phi_s (rad) at the last frame.
+    pub fn shaft_angle_rad(&self) -> f64 {
+        if self.speed.is_some() { self.speed_now.angle_rad } else { self.k.shaft_rate * self.frame.t }
+    }
+
     /// Computes everything that depends on time only, once per new `t`.
     #[inline(always)]
     pub(crate) fn update_frame(&mut self, t: f64) {
@@ -494,6 +518,32 @@ impl BearingSystem {
         let k = self.k;
         let n = k.balls;
         self.frame.t = t;
+        if let Some(schedule) = &mut self.speed {
+            let now = schedule.at(t);
+            self.speed_now = now;
+            let (cage_angle, cage_rate) = (k.cage_ratio * now.angle_rad, k.cage_ratio * now.rate_rad_per_s);
+            let offsets = match &mut self.slip {
+                Some(slip) => {
+                    slip.offsets_at(t, &mut self.slip_offset, &mut self.slip_rate);
+                    Some((&self.slip_offset[..], &self.slip_rate[..]))
+                }
+                None => None,
+            };
+            self.cage.update_variable(cage_angle, cage_rate, offsets);
+            // omega_c(t): the centrifugal force follows the speed.
+            for (c, rate) in self.frame.centrifugal[..n].iter_mut().zip(&self.cage.rate[..n]) {
+                *c = k.ball_mass * rate * rate;
+            }
+        } else {
+            self.refresh_cage_constant_speed(t);
+        }
+        self.refresh_loads_and_defect(t);
+    }
+
+    /// The cage at a constant speed: today's path, kept as it was so that it stays bit for bit.
+    fn refresh_cage_constant_speed(&mut self, t: f64) {
+        let k = self.k;
+        let n = k.balls;
         match &mut self.slip {
             Some(slip) => {
                 slip.offsets_at(t, &mut self.slip_offset, &mut self.slip_rate);
@@ -505,6 +555,15 @@ impl BearingSystem {
             }
             None => self.cage.update(t, None),
         }
+    }
+
+    /// Gravity, the applied load, unbalance and the defect's sinks at `t` (cage already moved).
+    fn refresh_loads_and_defect(&mut self, t: f64) {
+        let k = self.k;
+        let n = k.balls;
+        let variable = self.speed.is_some();
+        let now = self.speed_now;
+        let shaft_rate = if variable { now.rate_rad_per_s } else { k.shaft_rate };
         let f = &mut self.frame;
         let angles = &self.cage.angles;
         let weight = k.ball_mass * k.gravity;
@@ -514,10 +573,19 @@ impl BearingSystem {
         f.applied_x = k.load_x;
         f.applied_y = k.load_y - k.ring_mass * k.gravity;
         if k.unbalance != 0.0 {
-            let (_, c, s) = self.shaft.update(t);
-            let amplitude = k.unbalance * k.shaft_rate * k.shaft_rate;
-            f.applied_x += amplitude * c;
-            f.applied_y += amplitude * s;
+            if variable {
+                // m_u e [omega^2 (cos, sin)(Phi) + omegadot (sin, -cos)(Phi)] (MODEL.md §9).
+                let (_, c, s) = self.shaft.update_angle(now.angle_rad);
+                let radial = k.unbalance * now.rate_rad_per_s * now.rate_rad_per_s;
+                let tangential = k.unbalance * now.acceleration_rad_per_s2;
+                f.applied_x += radial * c + tangential * s;
+                f.applied_y += radial * s - tangential * c;
+            } else {
+                let (_, c, s) = self.shaft.update(t);
+                let amplitude = k.unbalance * k.shaft_rate * k.shaft_rate;
+                f.applied_x += amplitude * c;
+                f.applied_y += amplitude * s;
+            }
         }
         f.in_span.clear();
         let Some(d) = &mut self.defect else { return };
@@ -565,14 +633,18 @@ impl BearingSystem {
                 angle_rad
             }
             DefectLocation::Inner { angle_rad } => {
-                let centre = angle_rad + k.shaft_rate * t;
-                let (_, cos_d, sin_d) = d.centre_phase.update(t);
+                let (centre, cos_d, sin_d) = if variable {
+                    d.centre_phase.update_angle(now.angle_rad)
+                } else {
+                    let (_, cos_d, sin_d) = d.centre_phase.update(t);
+                    (angle_rad + k.shaft_rate * t, cos_d, sin_d)
+                };
                 let (cos, sin) = (&angles.cos[..n], &angles.sin[..n]);
                 for j in 0..n {
                     if cos[j] * cos_d + sin[j] * sin_d > d.candidate_cos {
                         let rel = wrap_angle(angles.angle[j] - centre);
                         if rel.abs() <= instant.half_span_rad {
-                            let (h, h_rate) = d.shape.sink(&instant, rel, rates[j] - k.shaft_rate);
+                            let (h, h_rate) = d.shape.sink(&instant, rel, rates[j] - shaft_rate);
                             f.sink_inner[j] = h;
                             f.sink_inner_rate[j] = h_rate;
                             f.span_position[j] = rel / instant.half_span_rad;
@@ -603,7 +675,7 @@ impl BearingSystem {
         f.in_span.extend_from_slice(&f.touched);
         // Edge points E-, E+ and their velocities (the span widens as the defect grows).
         let on_ring = matches!(d.shape.location, DefectLocation::Inner { .. });
-        let (radius, centre_rate) = if on_ring { (k.inner_radius, k.shaft_rate) } else { (k.outer_radius, 0.0) };
+        let (radius, centre_rate) = if on_ring { (k.inner_radius, shaft_rate) } else { (k.outer_radius, 0.0) };
         let half_rate = 0.5 * instant.size_rate_m_per_s / d.shape.span_radius_m;
         for (e, sign) in [(0usize, -1.0f64), (1, 1.0)] {
             let (s, c) = (centre + sign * instant.half_span_rad).sin_cos();

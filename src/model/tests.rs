@@ -554,3 +554,78 @@ fn vectorised_force_equals_the_equations_written_out_ball_by_ball() {
         }
     }
 }
+
+/// A run-up 1200 -> 2400 rpm over 4 s after 0.05 s of settling (MODEL.md §9's check).
+fn run_up() -> SpeedSchedule {
+    SpeedSchedule::new(SpeedProfile::ramp(rpm_to_rad_per_s(1200.0), rpm_to_rad_per_s(2400.0), 0.0, 4.0), 0.05)
+}
+
+#[test]
+fn variable_speed_moves_the_cage_by_the_integrated_angle_with_instantaneous_forces() {
+    let mut params = with_defect(DefectParams::inner(0.3e-3));
+    params.unbalance_kg_m = 1e-4;
+    params.variable_speed = Some(run_up());
+    let mut p = probe(params, 0.0, 0.0, 0.0);
+    let g = 7.92 / 34.55;
+    let mut reference = run_up();
+    // The static start is solved at f_r(0) = 20 Hz.
+    assert!((p.system.k.shaft_rate - rpm_to_rad_per_s(1200.0)).abs() < 1e-12);
+    for &t in &[0.01, 0.05, 1.3, 2.05, 3.9, 4.5] {
+        let (u, v) = (p.u.clone(), p.v.clone());
+        force_at(&mut p.system, t, &u, &v);
+        let now = reference.at(t);
+        let omega_c = 0.5 * (1.0 - g) * now.rate_rad_per_s;
+        for j in 0..8 {
+            // alpha_j = ((1 - g)/2) Phi_s + 2 pi (j - 1)/Z, alphadot_j = omega_c(t).
+            let alpha = 0.5 * (1.0 - g) * now.angle_rad + std::f64::consts::TAU * j as f64 / 8.0;
+            let a = p.system.cage.angles.angle[j];
+            assert!((a - alpha).abs() < 1e-9 * alpha.abs().max(1.0), "t {t} ball {j}: {a} vs {alpha}");
+            assert!((p.system.cage.angles.cos[j] - alpha.cos()).abs() < 1e-12);
+            assert!((p.system.cage.rate[j] - omega_c).abs() < 1e-9 * omega_c);
+            let centrifugal = p.system.k.ball_mass * omega_c * omega_c;
+            assert!((p.system.frame.centrifugal[j] - centrifugal).abs() < 1e-12 * centrifugal);
+        }
+        // Unbalance: m_u e [omega^2 (cos, sin)(Phi) + omegadot (sin, -cos)(Phi)].
+        let (s, c) = now.angle_rad.sin_cos();
+        let (w, wd) = (now.rate_rad_per_s, now.acceleration_rad_per_s2);
+        let k = p.system.k;
+        let fx = k.load_x + 1e-4 * (w * w * c + wd * s);
+        let fy = k.load_y - k.ring_mass * k.gravity + 1e-4 * (w * w * s - wd * c);
+        assert!((p.system.frame.applied_x - fx).abs() < 1e-9 * k.load_y.abs(), "t {t}");
+        assert!((p.system.frame.applied_y - fy).abs() < 1e-9 * k.load_y.abs(), "t {t}");
+        assert_eq!(p.system.shaft_rate_rad_per_s(), w);
+    }
+    // The ramp's acceleration enters: 2 pi * 20 Hz / 4 s.
+    assert!((reference.at(2.0).acceleration_rad_per_s2 - rpm_to_rad_per_s(1200.0) / 4.0).abs() < 1e-9);
+}
+
+#[test]
+fn variable_speed_force_tangent_matches_finite_differences() {
+    for defect in
+        [DefectParams::outer(0.3e-3), DefectParams::inner(0.3e-3).with_edge_impact(), DefectParams::ball(0.3e-3)]
+    {
+        let mut params = with_defect(defect.clone());
+        params.variable_speed = Some(run_up());
+        let mut p = probe(params, 1.234, 0.2e-6, 2e-3);
+        assert_tangent_matches(&mut p, &format!("{defect:?} at variable speed"));
+    }
+}
+
+#[test]
+fn a_flat_profile_gives_the_constant_speed_force() {
+    let mut params = with_defect(DefectParams::inner(0.3e-3));
+    params.unbalance_kg_m = 1e-4;
+    params.shaft_speed_rad_per_s = rpm_to_rad_per_s(2100.0);
+    let mut constant = probe(params.clone(), 0.0, 0.1e-6, 1e-3);
+    let w = rpm_to_rad_per_s(2100.0);
+    params.variable_speed = Some(SpeedSchedule::new(SpeedProfile::Table { knots: vec![(0.0, w), (1.0, w)] }, 0.05));
+    let mut flat = probe(params, 0.0, 0.1e-6, 1e-3);
+    let (u, v) = (constant.u.clone(), constant.v.clone());
+    for &t in &[0.0, 0.013, 0.3, 0.71] {
+        let a = force_at(&mut constant.system, t, &u, &v);
+        let b = force_at(&mut flat.system, t, &u, &v);
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-7 * x.abs().max(1.0), "t {t}: {x} vs {y}");
+        }
+    }
+}

@@ -3,6 +3,7 @@
 //! diagnosis, in one serialisable document.
 
 use super::diagnosis::{DEFAULT_MIN_MODULATION, DEFAULT_MIN_PROMINENCE, Diagnosis, DiagnosisSettings, diagnose};
+use super::envelope::complex_envelope;
 use super::envelope::{Band, envelope_spectrum_from_bins};
 use super::error::{SignalError, check_range};
 use super::indicators::{Indicators, indicators};
@@ -10,15 +11,18 @@ use super::iso10816::{MachineGroup, Support};
 use super::kurtogram::{KurtogramChoice, KurtogramOptions, MAX_KURTOGRAM_LEVEL, kurtogram_from_bins};
 use super::lines::{Line, strongest_lines};
 use super::markers::{Family, Marker, MarkerSettings, marker_specs, measure_markers};
+use super::order::{AngleCurve, SPEED_CURVE_POINTS};
 use super::planner::SpectrumPlanner;
+use super::planner::fast_length;
 use super::recording::Recording;
+use super::spectrum::one_sided_amplitude;
 use super::spectrum::{
     MAX_WELCH_OVERLAP, MIN_WELCH_SEGMENT, Spectrum, SpectrumOptions, Welch, amplitude_spectrum, check_signal,
     welch_segments,
 };
 use super::speed::{MAX_SPEED_DEVIATION, ShaftSpeed, refine_shaft_speed};
 use super::window::Window;
-use crate::bearing::{FaultFrequencies, Geometry};
+use crate::bearing::{FaultFrequencies, FaultFrequencyRanges, Geometry};
 use serde::{Deserialize, Serialize};
 
 /// Fewest samples an analysis accepts.
@@ -43,6 +47,29 @@ pub enum SpectrumKind {
     Envelope,
     /// Amplitude spectrum of the signal, amplitudes in m/s^2.
     Fft,
+    /// Order spectrum: the signal resampled at constant shaft-angle steps, amplitudes in m/s^2,
+    /// abscissa in orders of the shaft frequency.
+    Order,
+    /// Order envelope spectrum: the squared envelope formed in a band in Hz, then resampled in
+    /// angle; amplitudes in (m/s^2)^2, abscissa in orders.
+    OrderEnvelope,
+}
+
+impl SpectrumKind {
+    /// True for the kinds whose abscissa is in orders.
+    pub fn in_orders(self) -> bool {
+        matches!(self, SpectrumKind::Order | SpectrumKind::OrderEnvelope)
+    }
+}
+
+/// The abscissa of a spectrum document.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SpectrumAxis {
+    /// Hz: `frequencies_hz`, `resolution_hz`, `max_hz` and the markers' `_hz` fields are in Hz.
+    Hz,
+    /// Orders of the shaft frequency: the same fields hold orders (1 = once per revolution).
+    Order,
 }
 
 /// Options of an analysis; every field is optional and has a default.
@@ -150,8 +177,11 @@ pub struct WelchApplied {
 /// A spectrum as served: compact f32 vectors, with everything needed to read them.
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct SpectrumDocument {
-    /// `envelope` or `fft`.
+    /// `envelope`, `fft`, `order` or `order_envelope`.
     pub kind: SpectrumKind,
+    /// Hz, or orders for `order` and `order_envelope` (then every `_hz` field of the spectrum,
+    /// its markers and lines is in orders).
+    pub axis: SpectrumAxis,
     /// Window used.
     pub window: Window,
     /// Unit of `amplitudes`: `m/s^2` (fft) or `(m/s^2)^2` (envelope).
@@ -197,8 +227,11 @@ pub struct Analysis {
     pub duration_s: f64,
     /// The shaft speed used, and whether it was refined.
     pub shaft_speed: ShaftSpeed,
-    /// The bearing's characteristic frequencies at the speed used.
+    /// The bearing's characteristic frequencies at the speed used (the mean speed when it varies).
     pub fault_frequencies: FaultFrequencies,
+    /// With a varying speed, the frequencies' ranges over the record (orders unchanged).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fault_frequency_ranges: Option<FaultFrequencyRanges>,
     /// Condition indicators.
     pub indicators: Indicators,
     /// The envelope band the diagnosis used (also in `spectrum.band` for `kind = envelope`).
@@ -351,9 +384,10 @@ fn to_document(
     SpectrumDocument {
         kind,
         window,
+        axis: if kind.in_orders() { SpectrumAxis::Order } else { SpectrumAxis::Hz },
         amplitude_unit: match kind {
-            SpectrumKind::Envelope => "(m/s^2)^2".into(),
-            SpectrumKind::Fft => "m/s^2".into(),
+            SpectrumKind::Envelope | SpectrumKind::OrderEnvelope => "(m/s^2)^2".into(),
+            SpectrumKind::Fft | SpectrumKind::Order => "m/s^2".into(),
         },
         resolution_hz: spectrum.resolution_hz,
         max_hz: spectrum.max_hz(),
@@ -379,6 +413,12 @@ pub fn analyze(
     planner: &mut SpectrumPlanner,
 ) -> Result<Analysis, SignalError> {
     check_input(samples_m_s2, sample_rate_hz, shaft_speed_rpm)?;
+    if options.kind.in_orders() {
+        // A constant speed is a speed table of one point.
+        let duration_s = samples_m_s2.len() as f64 / sample_rate_hz;
+        let curve = AngleCurve::from_speed_table(&[(0.0, shaft_speed_rpm)], duration_s)?;
+        return analyze_orders(samples_m_s2, sample_rate_hz, bearing, &curve, options, planner);
+    }
     bearing.validate()?;
     options.validate()?;
     let n = samples_m_s2.len();
@@ -451,11 +491,11 @@ pub fn analyze(
         .max(resolution_hz);
     let display_max_hz = match options.kind {
         SpectrumKind::Envelope => options.max_hz.unwrap_or(diagnosis_max_hz),
-        SpectrumKind::Fft => options.max_hz.unwrap_or(nyquist_hz),
+        _ => options.max_hz.unwrap_or(nyquist_hz),
     };
     let envelope_max_hz = match options.kind {
         SpectrumKind::Envelope => diagnosis_max_hz.max(display_max_hz),
-        SpectrumKind::Fft => diagnosis_max_hz,
+        _ => diagnosis_max_hz,
     };
     let envelope =
         envelope_spectrum_from_bins(&bins, n, sample_rate_hz, band, options.window, Some(envelope_max_hz), planner);
@@ -549,7 +589,7 @@ pub fn analyze(
             let doc = to_document(&view, SpectrumKind::Envelope, options.window, Some(band_choice.clone()), None);
             (view, markers, doc)
         }
-        SpectrumKind::Fft => {
+        _ => {
             let full = fft_spectrum.unwrap_or_else(|| Spectrum { resolution_hz, amplitudes: Vec::new() });
             let view = truncated(&full, display_max_hz);
             let markers = measure_markers(&view, &specs, &settings);
@@ -574,6 +614,7 @@ pub fn analyze(
         duration_s: n as f64 / sample_rate_hz,
         shaft_speed,
         fault_frequencies: frequencies,
+        fault_frequency_ranges: None,
         indicators,
         envelope_band: band_choice,
         spectrum: document,
@@ -583,6 +624,216 @@ pub fn analyze(
         options: options.clone(),
         notes,
     })
+}
+
+/// Default highest order of an `order` spectrum.
+pub const DEFAULT_MAX_ORDER: f64 = 200.0;
+
+/// Analyses an acceleration signal (m/s^2) whose speed varies, in orders of the shaft frequency:
+/// the envelope band is chosen in Hz (the resonances do not move with speed), the squared
+/// envelope is formed in time, then resampled at constant shaft-angle steps along `curve`; the
+/// markers and the diagnosis are read on that order envelope spectrum (MODEL.md §9). `kind`
+/// `envelope` and `fft` are served as `order_envelope` and `order`.
+pub fn analyze_orders(
+    samples_m_s2: &[f64],
+    sample_rate_hz: f64,
+    bearing: &Geometry,
+    curve: &AngleCurve,
+    options: &AnalysisOptions,
+    planner: &mut SpectrumPlanner,
+) -> Result<Analysis, SignalError> {
+    let (min_rpm, max_rpm) = curve.rpm_range();
+    let mean_rpm = curve.mean_rpm();
+    check_input(samples_m_s2, sample_rate_hz, mean_rpm)?;
+    bearing.validate()?;
+    options.validate()?;
+    let kind = match options.kind {
+        SpectrumKind::Envelope | SpectrumKind::OrderEnvelope => SpectrumKind::OrderEnvelope,
+        SpectrumKind::Fft | SpectrumKind::Order => SpectrumKind::Order,
+    };
+    if options.welch_segment.is_some() {
+        return Err(SignalError::WelchWithEnvelope);
+    }
+    let n = samples_m_s2.len();
+    let duration_s = n as f64 / sample_rate_hz;
+    let nyquist_hz = 0.5 * sample_rate_hz;
+    let explicit_band = match (options.band_low_hz, options.band_high_hz) {
+        (Some(lo), Some(hi)) => {
+            let band = Band::new(lo, hi);
+            band.validate(sample_rate_hz, n)?;
+            Some(band)
+        }
+        _ => None,
+    };
+    let settings = MarkerSettings {
+        tolerance_fraction: options.tolerance_percent / 100.0,
+        collision_fraction: options.tolerance_percent / 200.0,
+        ..Default::default()
+    };
+    let mut notes = vec![format!(
+        "speed {min_rpm:.1}-{max_rpm:.1} rpm (mean {mean_rpm:.1}): spectra in orders of the shaft frequency, \
+         by computed order tracking"
+    )];
+    let indicators = indicators(samples_m_s2, sample_rate_hz, options.machine_group, options.support, planner)?;
+
+    let bins = planner.real_forward(samples_m_s2, None);
+    let fastest = FaultFrequencies::at_rpm(bearing, max_rpm);
+    let (band, source, kurtogram) = match explicit_band {
+        Some(band) => (band, BandSource::Explicit, None),
+        None => {
+            let k = kurtogram_from_bins(
+                &bins,
+                n,
+                sample_rate_hz,
+                &KurtogramOptions {
+                    max_level: options.kurtogram_max_level.unwrap_or_else(|| default_kurtogram_level(n)),
+                    min_bandwidth_hz: kurtogram_min_bandwidth_hz(&fastest, options),
+                },
+                planner,
+            );
+            match k {
+                Ok(k) => (k.best.band, BandSource::Kurtogram, Some(k.best)),
+                Err(e) => {
+                    planner.recycle_complex(bins);
+                    return Err(e);
+                }
+            }
+        }
+    };
+    // In orders, f_r = 1: the frequencies at 60 rpm are the orders.
+    let orders = FaultFrequencies::at_rpm(bearing, 60.0);
+    let specs = marker_specs(&orders, options.harmonics, options.sidebands);
+    // The envelope holds nothing above the band's width: at the fastest speed that is this order.
+    let band_orders = band.width_hz() / (max_rpm / 60.0);
+    let reach_orders = marker_reach_hz(&orders, options, &settings);
+    let diagnosis_max_order = reach_orders.min(band_orders);
+
+    // The squared envelope in time, evaluated at four times the band's bins so that the cubic
+    // interpolation of the resampling reads it well inside its Nyquist frequency.
+    let resolution_hz = sample_rate_hz / n as f64;
+    let (first, count) = band.bins(resolution_hz, n);
+    let points = fast_length((4 * count).max(64));
+    let z = complex_envelope(&bins, n, first, count, points, planner);
+    planner.recycle_complex(bins);
+    let squared: Vec<f64> = z.iter().map(|v| v.norm_sqr()).collect();
+    planner.recycle_complex(z);
+    let envelope_rate_hz = points as f64 / duration_s;
+    let display_max_order = match kind {
+        SpectrumKind::OrderEnvelope => options.max_hz.unwrap_or(diagnosis_max_order).max(diagnosis_max_order),
+        _ => diagnosis_max_order,
+    };
+    let tracked = curve.resample(&squared, envelope_rate_hz, display_max_order.min(band_orders), planner)?;
+    let (envelope, mean_squared_envelope) =
+        angle_spectrum(&tracked.samples, tracked.samples_per_rev, true, options.window, planner);
+    let envelope = truncated(&envelope, tracked.clean_max_order.min(tracked.samples_per_rev * 0.5));
+    let band_choice = BandChoice {
+        low_hz: band.low_hz,
+        high_hz: band.high_hz,
+        source,
+        kurtogram,
+        mean_squared_envelope_m2_s4: mean_squared_envelope,
+    };
+    match &kurtogram {
+        Some(k) => notes.push(format!(
+            "envelope band {:.0}-{:.0} Hz chosen by the fast kurtogram (level {:.1}, spectral kurtosis {:.2})",
+            band.low_hz, band.high_hz, k.level, k.spectral_kurtosis
+        )),
+        None => notes.push(format!("envelope band {:.0}-{:.0} Hz as given", band.low_hz, band.high_hz)),
+    }
+    let revolutions = tracked.samples.len() as f64 / tracked.samples_per_rev;
+    notes.push(format!(
+        "order tracking: {:.0} samples per revolution over {revolutions:.1} revolutions, clean to order {:.1}",
+        tracked.samples_per_rev, tracked.clean_max_order
+    ));
+
+    let diagnosis_view = truncated(&envelope, diagnosis_max_order);
+    let envelope_markers = measure_markers(&diagnosis_view, &specs, &settings);
+    check_fault_lines_measured(
+        &envelope_markers,
+        &settings,
+        revolutions,
+        diagnosis_view.max_hz(),
+        Band::new(0.0, band_orders),
+        0.5 * tracked.samples_per_rev,
+    )?;
+    let diagnosis = diagnose(
+        &diagnosis_view,
+        &envelope_markers,
+        mean_squared_envelope,
+        &DiagnosisSettings {
+            min_prominence: options.min_prominence,
+            min_modulation: options.min_modulation,
+            ..Default::default()
+        },
+    );
+    let (returned, markers, document) = match kind {
+        SpectrumKind::OrderEnvelope => {
+            let view = truncated(&envelope, display_max_order);
+            let markers = if view.len() == diagnosis_view.len() {
+                envelope_markers
+            } else {
+                measure_markers(&view, &specs, &settings)
+            };
+            let doc = to_document(&view, kind, options.window, Some(band_choice.clone()), None);
+            (view, markers, doc)
+        }
+        _ => {
+            let max_order =
+                options.max_hz.unwrap_or((PASSBAND_FOR_DEFAULT * nyquist_hz / (max_rpm / 60.0)).min(DEFAULT_MAX_ORDER));
+            let raw = curve.resample(samples_m_s2, sample_rate_hz, max_order, planner)?;
+            let (spectrum, _) = angle_spectrum(&raw.samples, raw.samples_per_rev, false, options.window, planner);
+            let view = truncated(&spectrum, max_order.min(raw.clean_max_order));
+            let markers = measure_markers(&view, &specs, &settings);
+            let doc = to_document(&view, kind, options.window, None, None);
+            (view, markers, doc)
+        }
+    };
+    let line_floor = (3.0 * returned.resolution_hz).max(0.5 * orders.ftf_hz);
+    let strongest_lines = strongest_lines(&returned, options.lines, line_floor, returned.max_hz(), &markers);
+    let mut shaft_speed = ShaftSpeed::nominal(mean_rpm, "speed varies: the mean over the record is shown");
+    shaft_speed.min_rpm = Some(min_rpm);
+    shaft_speed.max_rpm = Some(max_rpm);
+    shaft_speed.speed_curve = Some(curve.speed_curve(0.0, duration_s, SPEED_CURVE_POINTS));
+    Ok(Analysis {
+        recording: None,
+        samples: n,
+        sample_rate_hz,
+        duration_s,
+        shaft_speed,
+        fault_frequencies: FaultFrequencies::at_rpm(bearing, mean_rpm),
+        fault_frequency_ranges: Some(FaultFrequencyRanges::between_rpm(bearing, min_rpm, max_rpm)),
+        indicators,
+        envelope_band: band_choice,
+        spectrum: document,
+        markers,
+        strongest_lines,
+        diagnosis,
+        options: options.clone(),
+        notes,
+    })
+}
+
+/// Fraction of Nyquist (at the fastest speed) the default `order` spectrum reaches.
+const PASSBAND_FOR_DEFAULT: f64 = 0.4;
+
+/// The one-sided amplitude spectrum of an angle-domain signal (`samples_per_rev` per revolution,
+/// so the abscissa is in orders), mean removed and windowed; returns it and the mean removed.
+fn angle_spectrum(
+    samples: &[f64],
+    samples_per_rev: f64,
+    remove_mean: bool,
+    window: Window,
+    planner: &mut SpectrumPlanner,
+) -> (Spectrum, f64) {
+    let m = samples.len();
+    let mean = if remove_mean { samples.iter().sum::<f64>() / m as f64 } else { 0.0 };
+    let w = planner.window(window, m);
+    let window_sum: f64 = w.iter().sum();
+    let centred: Vec<f64> = samples.iter().map(|x| x - mean).collect();
+    let bins = planner.real_forward(&centred, Some(&w));
+    let amplitudes = (0..bins.len()).map(|k| one_sided_amplitude(bins[k], k, m, window_sum)).collect();
+    planner.recycle_complex(bins);
+    (Spectrum { resolution_hz: samples_per_rev / m as f64, amplitudes }, mean)
 }
 
 /// Analyses a decoded recording: [`analyze`] with the recording's provenance in the document.

@@ -322,6 +322,73 @@ pub enum SignalError {
         /// The limit.
         limit: usize,
     },
+    /// The tach channel barely moves: no pulses to find.
+    #[error("tach: the channel spans only {} between its 5th and 95th percentiles: no pulses found", number(*swing))]
+    TachFlat {
+        /// 95th minus 5th percentile of the tach samples (V).
+        swing: f64,
+    },
+    /// Too few tach edges to follow the speed.
+    #[error("tach: {edges} rising edges found, at least {min} are needed to follow the speed")]
+    TachTooFewEdges {
+        /// Rising edges found.
+        edges: usize,
+        /// Fewest accepted.
+        min: usize,
+    },
+    /// A tach interval much longer than its neighbours: a pulse is missing.
+    #[error(
+        "tach: the interval after edge {edge} (t = {time_s:.6} s) lasts {interval_s:.3e} s, {:.2} times its neighbours' \
+         {expected_s:.3e} s: a pulse is missing (check tach_pulses_per_rev and the signal)",
+        interval_s / expected_s
+    )]
+    TachMissingPulse {
+        /// Index of the edge that starts the interval.
+        edge: usize,
+        /// Its time (s).
+        time_s: f64,
+        /// The interval (s).
+        interval_s: f64,
+        /// The median of the neighbouring intervals (s).
+        expected_s: f64,
+    },
+    /// A tach interval much shorter than its neighbours: a spurious pulse.
+    #[error(
+        "tach: the interval after edge {edge} (t = {time_s:.6} s) lasts {interval_s:.3e} s, {:.2} of its neighbours' \
+         {expected_s:.3e} s: a spurious pulse (noise on the tach?)",
+        interval_s / expected_s
+    )]
+    TachExtraPulse {
+        /// Index of the edge that starts the interval.
+        edge: usize,
+        /// Its time (s).
+        time_s: f64,
+        /// The interval (s).
+        interval_s: f64,
+        /// The median of the neighbouring intervals (s).
+        expected_s: f64,
+    },
+    /// A speed table that does not describe a turning shaft over the record.
+    #[error("speed_table: point {index}: {reason}")]
+    SpeedTableInvalid {
+        /// Index of the offending point.
+        index: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Order tracking needs the shaft turning throughout.
+    #[error(
+        "the shaft speed falls to {} rpm at t = {time_s:.3} s, below the {} rpm order tracking needs",
+        number(*rpm), number(*min_rpm)
+    )]
+    SpeedTooLow {
+        /// The lowest speed found (rpm).
+        rpm: f64,
+        /// Where (s).
+        time_s: f64,
+        /// Lowest accepted (rpm).
+        min_rpm: f64,
+    },
 }
 
 impl SignalError {
@@ -352,6 +419,8 @@ impl SignalError {
             | VariableUnsupported { .. }
             | VariableNotVector { .. } => "variable",
             SampleRateRequired { .. } | SampleRateContradicts { .. } => "sample_rate_hz",
+            TachFlat { .. } | TachTooFewEdges { .. } | TachMissingPulse { .. } | TachExtraPulse { .. } => "tach",
+            SpeedTableInvalid { .. } | SpeedTooLow { .. } => "speed_table",
         }
     }
 
@@ -384,7 +453,9 @@ impl SignalError {
             | NonFiniteSample { .. }
             | ConversionOverflow { .. }
             | ConstantSignal { .. }
-            | FaultLinesUnresolvable { .. } => ErrorScope::Input,
+            | FaultLinesUnresolvable { .. }
+            | SpeedTableInvalid { .. }
+            | SpeedTooLow { .. } => ErrorScope::Input,
             Geometry(_) => ErrorScope::Bearing,
             _ => ErrorScope::Recording,
         }

@@ -15,6 +15,7 @@ pub mod iso10816;
 pub mod kurtogram;
 pub mod lines;
 pub mod markers;
+pub mod order;
 pub mod planner;
 pub mod recording;
 pub mod spectrum;
@@ -23,8 +24,8 @@ pub mod synthetic;
 pub mod window;
 
 pub use analysis::{
-    Analysis, AnalysisOptions, BandChoice, BandSource, RecordingInfo, SpectrumDocument, SpectrumKind, analyze,
-    analyze_recording,
+    Analysis, AnalysisOptions, BandChoice, BandSource, RecordingInfo, SpectrumAxis, SpectrumDocument, SpectrumKind,
+    analyze, analyze_orders, analyze_recording,
 };
 pub use diagnosis::{Diagnosis, DiagnosisSettings, Verdict, diagnose};
 pub use envelope::{Band, EnvelopeSpectrum, squared_envelope_spectrum};
@@ -32,6 +33,7 @@ pub use error::{ErrorScope, SignalError};
 pub use indicators::{Indicators, TimeIndicators, indicators, time_indicators, velocity_rms_mm_s};
 pub use kurtogram::{Kurtogram, KurtogramOptions, fast_kurtogram};
 pub use markers::{Marker, MarkerSettings, marker_specs, measure_markers};
+pub use order::{AngleCurve, AngleSignal, SpeedPoint, TachEdges, tach_edges};
 pub use planner::SpectrumPlanner;
 pub use spectrum::{Peak, Spectrum, SpectrumOptions, Welch, amplitude_spectrum};
 pub use window::Window;

@@ -30,6 +30,15 @@ pub struct ShaftSpeed {
     pub shaft_line_prominence: Option<f64>,
     /// What was done, in words.
     pub note: String,
+    /// Slowest speed over the record, when it varies (rpm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_rpm: Option<f64>,
+    /// Fastest speed over the record, when it varies (rpm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_rpm: Option<f64>,
+    /// The speed over the record (mean over equal intervals), when it varies.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_curve: Option<Vec<super::order::SpeedPoint>>,
 }
 
 impl ShaftSpeed {
@@ -43,6 +52,9 @@ impl ShaftSpeed {
             refined_from: None,
             shaft_line_prominence: None,
             note: note.into(),
+            min_rpm: None,
+            max_rpm: None,
+            speed_curve: None,
         }
     }
 }
@@ -137,6 +149,9 @@ pub fn refine_shaft_speed(spectra: &[(&str, &Spectrum)], nominal_rpm: f64, min_p
                     "speed refined from f_r, 2 f_r, 3 f_r in the {name}: {used_rpm:.2} rpm, {:+.2} % from nominal",
                     100.0 * deviation
                 ),
+                min_rpm: None,
+                max_rpm: None,
+                speed_curve: None,
             };
         }
         if best_seen.is_none_or(|(_, p)| fit.best_prominence > p) {

@@ -6,10 +6,10 @@ use super::prepare::{Plan, prepare};
 use super::presets;
 use super::request::{
     Channel, DefectProfile, DynamicsSpec, FaultLocation, FaultSpec, ImpactModel, ImpactSpec, OperatingSpec, OutputSpec,
-    Scheme, SimulationRequest, SizeSpec, SolverSpec,
+    Scheme, SimulationRequest, SizeSpec, SolverSpec, SpeedProfileSpec,
 };
-use crate::bearing::{BearingSpec, ElementKind, FaultFrequencies, GeometrySpec, ResolvedBearing};
-use crate::model::ModelError;
+use crate::bearing::{BearingSpec, ElementKind, FaultFrequencies, FaultFrequencyRanges, GeometrySpec, ResolvedBearing};
+use crate::model::{ModelError, SpeedProfile, rpm_to_rad_per_s};
 use crate::solver::decimate::MAX_STEPS_PER_SAMPLE;
 use crate::solver::{Decimator, SolverError, choose_steps_per_sample, steps_per_sample};
 use crate::validation::{FieldError, FieldErrors, number, quote};
@@ -45,11 +45,26 @@ impl Default for Limits {
     }
 }
 
+/// Slowest speed a run may start at (rpm): the static start needs the balls held out.
+pub const MIN_START_RPM: f64 = 10.0;
+/// Fastest shaft speed (rpm): beyond it the balls' centrifugal load dominates the contact model.
+pub const MAX_SHAFT_RPM: f64 = 30000.0;
+/// Steepest speed change a profile may ask for (rpm/s).
+pub const MAX_SPEED_SLOPE_RPM_PER_S: f64 = 1e5;
+/// Most points of a `table` speed profile.
+pub const MAX_SPEED_TABLE_POINTS: usize = 10_000;
+/// Highest wander frequency of a `sine` speed profile (Hz).
+pub const MAX_SPEED_WANDER_HZ: f64 = 100.0;
+/// Most tach pulses per revolution.
+pub const MAX_TACH_PULSES_PER_REV: u32 = 4096;
+
 /// Operating point in SI units.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Operating {
-    /// Shaft speed (rpm).
+    /// Shaft speed (rpm); with a varying profile, its speed at the first output sample.
     pub shaft_speed_rpm: f64,
+    /// A varying speed (rad/s on output time); `None` for a constant speed.
+    pub speed_profile: Option<SpeedProfile>,
     /// Radial load magnitude F_r (N).
     pub radial_load_n: f64,
     /// Load direction (rad).
@@ -177,6 +192,8 @@ pub struct Output {
     pub noise_rms_m_s2: f64,
     /// Ball angle jitter as a fraction of the ball spacing.
     pub slip: f64,
+    /// Rising edges of the tach channel per revolution.
+    pub tach_pulses_per_rev: u32,
 }
 
 /// The step and sample counts a run will take.
@@ -215,8 +232,32 @@ pub struct RunConfig {
     pub seed: u64,
     /// Step and sample counts.
     pub timing: Timing,
-    /// The bearing's characteristic frequencies at this speed.
+    /// The bearing's characteristic frequencies at this speed (at the first output sample when
+    /// the speed varies).
     pub fault_frequencies: FaultFrequencies,
+    /// With a varying speed, the frequencies' ranges over the output.
+    pub fault_frequency_ranges: Option<FaultFrequencyRanges>,
+}
+
+impl RunConfig {
+    /// The smallest and largest shaft speed over the output (rpm).
+    pub fn speed_range_rpm(&self) -> (f64, f64) {
+        match &self.operating.speed_profile {
+            Some(p) => {
+                let (lo, hi) = p.range_over(self.output.duration_s);
+                (lo * 60.0 / std::f64::consts::TAU, hi * 60.0 / std::f64::consts::TAU)
+            }
+            None => (self.operating.shaft_speed_rpm, self.operating.shaft_speed_rpm),
+        }
+    }
+
+    /// The status document's fault frequencies: ranges when the speed varies.
+    pub fn fault_frequencies_json(&self) -> serde_json::Result<Value> {
+        match &self.fault_frequency_ranges {
+            Some(r) => serde_json::to_value(r),
+            None => serde_json::to_value(self.fault_frequencies),
+        }
+    }
 }
 
 /// A request after normalisation: the filled-in request users see, the run configuration, and
@@ -350,12 +391,16 @@ pub fn normalize(request: &SimulationRequest, limits: &Limits) -> Result<Simulat
     let seed = merged.seed.unwrap_or(0);
     filled.seed = Some(seed);
 
+    if errors.is_empty() {
+        check_tach(&operating, &output, &mut errors);
+    }
     let timing = if errors.is_empty() { timing_for(&output, dt_requested, limits, &mut errors) } else { None };
 
     match (bearing, timing, errors.is_empty()) {
         (Some(bearing), Some(timing), true) => {
             let fault_frequencies = FaultFrequencies::at_rpm(&bearing.geometry, operating.shaft_speed_rpm);
-            let config = RunConfig {
+            let geometry = bearing.geometry;
+            let mut config = RunConfig {
                 bearing,
                 operating,
                 fault,
@@ -366,7 +411,12 @@ pub fn normalize(request: &SimulationRequest, limits: &Limits) -> Result<Simulat
                 seed,
                 timing,
                 fault_frequencies,
+                fault_frequency_ranges: None,
             };
+            if config.operating.speed_profile.is_some() {
+                let (lo, hi) = config.speed_range_rpm();
+                config.fault_frequency_ranges = Some(FaultFrequencyRanges::between_rpm(&geometry, lo, hi));
+            }
             let plan = prepare(&config).map_err(|e| vec![model_error_to_field(&e)])?.plan;
             Ok(Simulation { request: filled, config, plan })
         }
@@ -388,6 +438,7 @@ fn without_channels(request: &SimulationRequest) -> SimulationRequest {
         channels: None,
         noise_rms_m_s2: o.noise_rms_m_s2,
         slip: o.slip,
+        tach_pulses_per_rev: o.tach_pulses_per_rev,
     });
     SimulationRequest {
         preset: request.preset.clone(),
@@ -442,7 +493,7 @@ fn apply_preset(request: &SimulationRequest) -> Result<SimulationRequest, Vec<Fi
 }
 
 fn merge(base: &mut Value, over: Value, path: &str) {
-    const REPLACED_WHOLE: [&str; 2] = ["/bearing", "/fault/size"];
+    const REPLACED_WHOLE: [&str; 3] = ["/bearing", "/fault/size", "/operating/speed_profile"];
     match (base, over) {
         (Value::Object(b), Value::Object(o)) if !REPLACED_WHOLE.contains(&path) => {
             for (k, v) in o {
@@ -460,16 +511,190 @@ fn merge(base: &mut Value, over: Value, path: &str) {
 }
 
 fn fill_operating(spec: OperatingSpec, errors: &mut FieldErrors) -> (Operating, OperatingSpec) {
-    let rpm = spec.shaft_speed_rpm.unwrap_or(defaults::SHAFT_SPEED_RPM);
-    errors.check_range("/operating/shaft_speed_rpm", rpm, 10.0, 30000.0, "rpm");
+    let profile_spec = spec.speed_profile.clone().unwrap_or(SpeedProfileSpec::Constant);
+    let speed_profile = fill_speed_profile(&profile_spec, errors);
+    let rpm = match &speed_profile {
+        // The profile decides the speed; shaft_speed_rpm echoes its value at t = 0.
+        Some(p) => p.rate_at(0.0) * 60.0 / std::f64::consts::TAU,
+        None => {
+            let rpm = spec.shaft_speed_rpm.unwrap_or(defaults::SHAFT_SPEED_RPM);
+            errors.check_range("/operating/shaft_speed_rpm", rpm, MIN_START_RPM, MAX_SHAFT_RPM, "rpm");
+            rpm
+        }
+    };
     let load = spec.radial_load_n.unwrap_or(defaults::RADIAL_LOAD_N);
     errors.check_positive("/operating/radial_load_n", load, 1e6, "N");
     let angle = spec.load_angle_deg.unwrap_or(defaults::ANGLE_DEG);
     errors.check_range("/operating/load_angle_deg", angle, -360.0, 360.0, "deg");
     (
-        Operating { shaft_speed_rpm: rpm, radial_load_n: load, load_angle_rad: angle.to_radians() },
-        OperatingSpec { shaft_speed_rpm: Some(rpm), radial_load_n: Some(load), load_angle_deg: Some(angle) },
+        Operating { shaft_speed_rpm: rpm, speed_profile, radial_load_n: load, load_angle_rad: angle.to_radians() },
+        OperatingSpec {
+            shaft_speed_rpm: Some(rpm),
+            radial_load_n: Some(load),
+            load_angle_deg: Some(angle),
+            speed_profile: Some(profile_spec),
+        },
     )
+}
+
+/// Checks one profile speed (rpm): not negative, not above the centrifugal limit.
+fn check_profile_rpm(errors: &mut FieldErrors, pointer: &str, rpm: f64) -> bool {
+    if !rpm.is_finite() {
+        errors.push(pointer, format!("must be a finite number, got {}", number(rpm)));
+        false
+    } else if rpm < 0.0 {
+        errors
+            .push(pointer, format!("{} rpm is negative: a profile gives the shaft speed, which is >= 0", number(rpm)));
+        false
+    } else if rpm > MAX_SHAFT_RPM {
+        errors.push(
+            pointer,
+            format!(
+                "{} rpm exceeds {} rpm: the balls' centrifugal load there is beyond what the contact model serves",
+                number(rpm),
+                number(MAX_SHAFT_RPM)
+            ),
+        );
+        false
+    } else {
+        true
+    }
+}
+
+/// Checks the speed a run starts at (the static state is solved there).
+fn check_start_rpm(errors: &mut FieldErrors, pointer: &str, rpm: f64) {
+    if rpm.is_finite() && rpm < MIN_START_RPM {
+        errors.push(
+            pointer,
+            format!(
+                "{} rpm at the first output sample is below {} rpm: the static start needs the shaft turning",
+                number(rpm),
+                number(MIN_START_RPM)
+            ),
+        );
+    }
+}
+
+/// Checks a profile's steepest speed change (rpm/s).
+fn check_slope(errors: &mut FieldErrors, pointer: &str, slope_rpm_per_s: f64) {
+    if slope_rpm_per_s.is_finite() && slope_rpm_per_s > MAX_SPEED_SLOPE_RPM_PER_S {
+        errors.push(
+            pointer,
+            format!(
+                "the speed changes by {} rpm/s, above the limit of {} rpm/s (a speed step is not a profile the \
+                 rigid-cage model can follow)",
+                number(slope_rpm_per_s),
+                number(MAX_SPEED_SLOPE_RPM_PER_S)
+            ),
+        );
+    }
+}
+
+/// A profile in rad/s on output time, `None` for `constant`; every problem recorded with its pointer.
+fn fill_speed_profile(spec: &SpeedProfileSpec, errors: &mut FieldErrors) -> Option<SpeedProfile> {
+    const P: &str = "/operating/speed_profile";
+    let count = errors.count();
+    let w = rpm_to_rad_per_s;
+    let profile = match spec {
+        SpeedProfileSpec::Constant => return None,
+        &SpeedProfileSpec::Ramp { from_rpm, to_rpm, start_s, end_s } => {
+            if check_profile_rpm(errors, &format!("{P}/from_rpm"), from_rpm) {
+                check_start_rpm(errors, &format!("{P}/from_rpm"), from_rpm);
+            }
+            check_profile_rpm(errors, &format!("{P}/to_rpm"), to_rpm);
+            errors.check_range(&format!("{P}/start_s"), start_s, 0.0, 1e6, "s");
+            if errors.check_range(&format!("{P}/end_s"), end_s, 0.0, 1e6, "s") && end_s <= start_s {
+                errors.push(
+                    format!("{P}/end_s"),
+                    format!("{} s is not after start_s {} s", number(end_s), number(start_s)),
+                );
+            }
+            if end_s > start_s {
+                check_slope(errors, &format!("{P}/end_s"), (to_rpm - from_rpm).abs() / (end_s - start_s));
+            }
+            SpeedProfile::ramp(w(from_rpm), w(to_rpm), start_s, end_s)
+        }
+        &SpeedProfileSpec::Sine { mean_rpm, amplitude_rpm, frequency_hz } => {
+            if check_profile_rpm(errors, &format!("{P}/mean_rpm"), mean_rpm) {
+                check_start_rpm(errors, &format!("{P}/mean_rpm"), mean_rpm);
+            }
+            if !amplitude_rpm.is_finite() || amplitude_rpm < 0.0 || amplitude_rpm >= mean_rpm {
+                errors.push(
+                    format!("{P}/amplitude_rpm"),
+                    format!(
+                        "{} rpm must be >= 0 and below mean_rpm {} rpm: the shaft would turn backwards",
+                        number(amplitude_rpm),
+                        number(mean_rpm)
+                    ),
+                );
+            } else {
+                check_profile_rpm(errors, &format!("{P}/amplitude_rpm"), mean_rpm + amplitude_rpm);
+            }
+            if errors.check_positive(&format!("{P}/frequency_hz"), frequency_hz, MAX_SPEED_WANDER_HZ, "Hz") {
+                check_slope(errors, &format!("{P}/frequency_hz"), amplitude_rpm * std::f64::consts::TAU * frequency_hz);
+            }
+            SpeedProfile::Sine { mean_rad_per_s: w(mean_rpm), amplitude_rad_per_s: w(amplitude_rpm), frequency_hz }
+        }
+        SpeedProfileSpec::Table { points } => {
+            if points.len() < 2 || points.len() > MAX_SPEED_TABLE_POINTS {
+                errors.push(
+                    format!("{P}/points"),
+                    format!("{} points: a table needs 2 to {MAX_SPEED_TABLE_POINTS}", points.len()),
+                );
+                return None;
+            }
+            for (i, &[t, rpm]) in points.iter().enumerate() {
+                let here = format!("{P}/points/{i}");
+                if errors.check_range(&format!("{here}/0"), t, 0.0, 1e6, "s")
+                    && i > 0
+                    && points[i - 1][0].is_finite()
+                    && t <= points[i - 1][0]
+                {
+                    errors.push(
+                        format!("{here}/0"),
+                        format!(
+                            "{} s is not after the previous point's {} s: times must increase strictly",
+                            number(t),
+                            number(points[i - 1][0])
+                        ),
+                    );
+                }
+                if check_profile_rpm(errors, &format!("{here}/1"), rpm) && i == 0 {
+                    check_start_rpm(errors, &format!("{here}/1"), rpm);
+                }
+                if i > 0 && t > points[i - 1][0] {
+                    check_slope(errors, &format!("{here}/1"), (rpm - points[i - 1][1]).abs() / (t - points[i - 1][0]));
+                }
+            }
+            SpeedProfile::Table { knots: points.iter().map(|&[t, rpm]| (t, w(rpm))).collect() }
+        }
+    };
+    (errors.count() == count).then_some(profile)
+}
+
+/// The tach must have at least four samples per period at the highest speed, or edges are lost.
+fn check_tach(operating: &Operating, output: &Output, errors: &mut FieldErrors) {
+    if !output.channels.contains(&Channel::TachV) {
+        return;
+    }
+    let max_rpm = match &operating.speed_profile {
+        Some(p) => p.range_over(output.duration_s).1 * 60.0 / std::f64::consts::TAU,
+        None => operating.shaft_speed_rpm,
+    };
+    let pulse_hz = f64::from(output.tach_pulses_per_rev) * max_rpm / 60.0;
+    if pulse_hz > 0.25 * output.sample_rate_hz {
+        errors.push(
+            "/output/tach_pulses_per_rev",
+            format!(
+                "{} pulses per revolution at {} rpm are {} Hz, above a quarter of the sample rate ({} Hz): \
+                 edges would be lost",
+                output.tach_pulses_per_rev,
+                number(max_rpm),
+                number(pulse_hz),
+                number(0.25 * output.sample_rate_hz)
+            ),
+        );
+    }
 }
 
 fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldErrors) -> (Option<Fault>, FaultSpec) {
@@ -786,6 +1011,8 @@ fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (
     errors.check_range("/output/noise_rms_m_s2", noise, 0.0, 1e4, "m/s^2");
     let slip = spec.slip.unwrap_or(0.0);
     errors.check_range("/output/slip", slip, 0.0, 0.1, "");
+    let tach = spec.tach_pulses_per_rev.unwrap_or(1);
+    errors.check_range("/output/tach_pulses_per_rev", f64::from(tach), 1.0, f64::from(MAX_TACH_PULSES_PER_REV), "");
     (
         Output {
             duration_s: duration,
@@ -794,6 +1021,7 @@ fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (
             channels: channels.clone(),
             noise_rms_m_s2: noise,
             slip,
+            tach_pulses_per_rev: tach,
         },
         OutputSpec {
             duration_s: Some(duration),
@@ -802,6 +1030,7 @@ fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (
             channels: Some(channels),
             noise_rms_m_s2: Some(noise),
             slip: Some(slip),
+            tach_pulses_per_rev: Some(tach),
         },
     )
 }

@@ -7,7 +7,7 @@ use super::request::{DefectProfile as RequestProfile, FaultLocation, ImpactModel
 use crate::model::evolution::{StagedLaw, StagedParams};
 use crate::model::{
     BearingModel, DefectLocation, DefectParams, DefectProfile, ImpactModel, ModelError, ModelParams, SizeLaw,
-    SlipParams, StaticState, rpm_to_rad_per_s,
+    SlipParams, SpeedSchedule, StaticState, rpm_to_rad_per_s,
 };
 use crate::solver::Scheme;
 use serde::Serialize;
@@ -55,6 +55,8 @@ pub fn model_params(config: &RunConfig) -> Result<ModelParams, SimError> {
     params.radial_load_n = config.operating.radial_load_n;
     params.load_angle_rad = config.operating.load_angle_rad;
     params.defect = config.fault.as_ref().map(|f| defect_params(f, config)).transpose()?;
+    params.variable_speed =
+        config.operating.speed_profile.clone().map(|p| SpeedSchedule::new(p, config.output.settle_s));
     params.slip = (config.output.slip > 0.0).then_some(SlipParams { fraction: config.output.slip, seed: config.seed });
     Ok(params)
 }

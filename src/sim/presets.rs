@@ -1,7 +1,9 @@
 //! Named requests: the paper's four cases and a CWRU-like case. A preset is an ordinary partial
 //! request; fields the user gives override it.
 
-use super::request::{FaultLocation, FaultSpec, OperatingSpec, OutputSpec, SimulationRequest, SizeSpec};
+use super::request::{
+    Channel, FaultLocation, FaultSpec, OperatingSpec, OutputSpec, SimulationRequest, SizeSpec, SpeedProfileSpec,
+};
 use crate::bearing::BearingSpec;
 use serde::Serialize;
 use utoipa::ToSchema;
@@ -28,6 +30,7 @@ fn paper_case(rpm: f64, load_n: f64, location: FaultLocation, stages_mm: [f64; 3
             shaft_speed_rpm: Some(rpm),
             radial_load_n: Some(load_n),
             load_angle_deg: Some(270.0),
+            speed_profile: None,
         }),
         fault: Some(FaultSpec {
             location: Some(location),
@@ -84,6 +87,7 @@ pub fn all() -> Vec<Preset> {
                     shaft_speed_rpm: Some(1797.0),
                     radial_load_n: Some(500.0),
                     load_angle_deg: Some(270.0),
+                    speed_profile: None,
                 }),
                 fault: Some(FaultSpec {
                     location: Some(FaultLocation::Outer),
@@ -93,6 +97,70 @@ pub fn all() -> Vec<Preset> {
                     ..FaultSpec::default()
                 }),
                 output: Some(OutputSpec { sample_rate_hz: Some(12000.0), ..OutputSpec::default() }),
+                ..SimulationRequest::default()
+            },
+        },
+        Preset {
+            name: "uer204-runup-outer",
+            title: "UER204 run-up from 1200 to 2400 rpm over 4 s at 12 kN with a 0.3 mm outer-race fault \
+                    (MODEL.md §9's check: BPFO sweeps 62-123 Hz, a fixed line at 3.0831 orders)",
+            source: "MODEL.md §9 (extension beyond the paper); bearing and load of the paper's first case",
+            request: SimulationRequest {
+                bearing: Some(BearingSpec { designation: Some("UER204".into()), geometry: None }),
+                operating: Some(OperatingSpec {
+                    shaft_speed_rpm: None,
+                    radial_load_n: Some(12000.0),
+                    load_angle_deg: Some(270.0),
+                    speed_profile: Some(SpeedProfileSpec::Ramp {
+                        from_rpm: 1200.0,
+                        to_rpm: 2400.0,
+                        start_s: 0.0,
+                        end_s: 4.0,
+                    }),
+                }),
+                fault: Some(FaultSpec {
+                    location: Some(FaultLocation::Outer),
+                    angle_deg: Some(270.0),
+                    size: Some(SizeSpec::Constant { size_mm: 0.3 }),
+                    ..FaultSpec::default()
+                }),
+                output: Some(OutputSpec {
+                    duration_s: Some(4.0),
+                    channels: Some(vec![Channel::AccelY, Channel::ShaftSpeedRpm, Channel::TachV]),
+                    ..OutputSpec::default()
+                }),
+                ..SimulationRequest::default()
+            },
+        },
+        Preset {
+            name: "cwru-6205-outer-coastdown",
+            title: "CWRU-like drive-end 6205-2RS JEM with the 0.007 in outer-race fault, coasting down from 1797 \
+                    to 900 rpm over 4 s",
+            source: "CWRU Bearing Data Center geometry and fault (as cwru-6205-outer-1797); the coast-down is \
+                     synthetic (MODEL.md §9), 500 N assumed, output at the rig's 12 kHz.",
+            request: SimulationRequest {
+                bearing: Some(BearingSpec { designation: Some("6205-2RS JEM".into()), geometry: None }),
+                operating: Some(OperatingSpec {
+                    shaft_speed_rpm: None,
+                    radial_load_n: Some(500.0),
+                    load_angle_deg: Some(270.0),
+                    speed_profile: Some(SpeedProfileSpec::Table {
+                        points: vec![[0.0, 1797.0], [1.0, 1500.0], [2.0, 1250.0], [3.0, 1050.0], [4.0, 900.0]],
+                    }),
+                }),
+                fault: Some(FaultSpec {
+                    location: Some(FaultLocation::Outer),
+                    angle_deg: Some(270.0),
+                    depth_mm: Some(0.2794),
+                    size: Some(SizeSpec::Constant { size_mm: 0.1778 }),
+                    ..FaultSpec::default()
+                }),
+                output: Some(OutputSpec {
+                    duration_s: Some(4.0),
+                    sample_rate_hz: Some(12000.0),
+                    channels: Some(vec![Channel::AccelY, Channel::ShaftSpeedRpm, Channel::TachV]),
+                    ..OutputSpec::default()
+                }),
                 ..SimulationRequest::default()
             },
         },

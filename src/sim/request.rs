@@ -61,6 +61,46 @@ pub struct OperatingSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(example = 270.0)]
     pub load_angle_deg: Option<f64>,
+    /// How the shaft speed varies over the output (MODEL.md §9); default `constant` at
+    /// `shaft_speed_rpm`. With another profile `shaft_speed_rpm` is not given: the profile's speed
+    /// at the first output sample is echoed there, and the static start is solved at it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_profile: Option<SpeedProfileSpec>,
+}
+
+/// A shaft-speed profile on output time (t = 0 at the first output sample; during settling the
+/// speed holds its value at t = 0), tagged by `kind`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[schema(example = json!({"kind": "ramp", "from_rpm": 1200, "to_rpm": 2400, "start_s": 0, "end_s": 4}))]
+pub enum SpeedProfileSpec {
+    /// `operating.shaft_speed_rpm` throughout.
+    Constant,
+    /// `from_rpm` until `start_s`, linear to `to_rpm` at `end_s`, then held.
+    Ramp {
+        /// Speed before and at `start_s` (rpm).
+        from_rpm: f64,
+        /// Speed at and after `end_s` (rpm).
+        to_rpm: f64,
+        /// Start of the ramp (s of output time).
+        start_s: f64,
+        /// End of the ramp (s of output time), after `start_s`.
+        end_s: f64,
+    },
+    /// mean_rpm + amplitude_rpm sin(2 pi frequency_hz t).
+    Sine {
+        /// Mean speed (rpm).
+        mean_rpm: f64,
+        /// Amplitude (rpm), below the mean.
+        amplitude_rpm: f64,
+        /// Frequency of the wander (Hz).
+        frequency_hz: f64,
+    },
+    /// Points [t_s, rpm], times strictly increasing, linear between them, held beyond the ends.
+    Table {
+        /// The points [time (s of output time), speed (rpm)].
+        points: Vec<[f64; 2]>,
+    },
 }
 
 /// Where the defect is.
@@ -254,11 +294,16 @@ pub enum Channel {
     DispY,
     /// Defect length Delta_l (mm).
     FaultSizeMm,
+    /// Instantaneous shaft speed (rpm).
+    ShaftSpeedRpm,
+    /// Tachometer: a 0/5 V square wave, high on the first half of each of its
+    /// `output.tach_pulses_per_rev` periods per revolution (V).
+    TachV,
 }
 
 impl Channel {
     /// Every channel, in documentation order.
-    pub const ALL: [Channel; 7] = [
+    pub const ALL: [Channel; 9] = [
         Channel::AccelX,
         Channel::AccelY,
         Channel::VelX,
@@ -266,6 +311,8 @@ impl Channel {
         Channel::DispX,
         Channel::DispY,
         Channel::FaultSizeMm,
+        Channel::ShaftSpeedRpm,
+        Channel::TachV,
     ];
 
     /// The name used in requests, streams and CSV headers.
@@ -278,6 +325,8 @@ impl Channel {
             Channel::DispX => "disp_x",
             Channel::DispY => "disp_y",
             Channel::FaultSizeMm => "fault_size_mm",
+            Channel::ShaftSpeedRpm => "shaft_speed_rpm",
+            Channel::TachV => "tach_v",
         }
     }
 
@@ -288,6 +337,8 @@ impl Channel {
             Channel::VelX | Channel::VelY => "m/s",
             Channel::DispX | Channel::DispY => "m",
             Channel::FaultSizeMm => "mm",
+            Channel::ShaftSpeedRpm => "rpm",
+            Channel::TachV => "V",
         }
     }
 
@@ -320,4 +371,7 @@ pub struct OutputSpec {
     /// Random jitter of each ball's angle as a fraction of the ball spacing (typically 0.01-0.02); default 0.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub slip: Option<f64>,
+    /// Rising edges of the `tach_v` channel per shaft revolution; default 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tach_pulses_per_rev: Option<u32>,
 }

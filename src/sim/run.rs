@@ -11,9 +11,10 @@ use super::normalize::Simulation;
 use super::prepare::{Prepared, prepare, scheme};
 use super::request::Channel;
 use crate::model::random::{Rng, streams};
-use crate::model::{RING_X, RING_Y};
+use crate::model::{RING_X, RING_Y, SpeedSchedule, rpm_to_rad_per_s};
 use crate::solver::{Decimator, NewtonOptions};
 use std::collections::VecDeque;
+use std::f64::consts::TAU;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// A block of consecutive output samples, one vector per channel in the request's channel order.
@@ -89,6 +90,34 @@ enum Source {
     /// The defect length, sampled on the output grid (a monotone path must stay monotone, so it
     /// is not filtered).
     FaultSize,
+    /// The shaft speed, exact at the sample's own time.
+    ShaftSpeed,
+    /// The tach square wave, exact at the sample's own time (a filtered square wave would ring).
+    Tach,
+}
+
+/// Tach high level (V).
+pub const TACH_HIGH_V: f64 = 5.0;
+
+/// The speed and tach channels: exact functions of the profile at each output instant.
+struct SpeedChannels {
+    schedule: Option<SpeedSchedule>,
+    rate_rad_per_s: f64,
+    pulses_per_rev: f64,
+}
+
+impl SpeedChannels {
+    /// (shaft speed in rpm, tach in V) at output time `t_o` (s).
+    fn at(&mut self, t_o: f64) -> (f64, f64) {
+        // The angle since the first output sample: the tach is high there (Phi = 0).
+        let (rate, angle) = match &mut self.schedule {
+            Some(s) => (s.profile().rate_at(t_o), s.output_angle(t_o)),
+            None => (self.rate_rad_per_s, self.rate_rad_per_s * t_o),
+        };
+        let cycles = self.pulses_per_rev * angle / TAU;
+        let tach = if cycles - cycles.floor() < 0.5 { TACH_HIGH_V } else { 0.0 };
+        (rate * 60.0 / TAU, tach)
+    }
 }
 
 /// Ring quantities the decimator filters, in frame order, for the channels requested.
@@ -98,6 +127,10 @@ fn filtered_quantities(channels: &[Channel]) -> (Vec<Channel>, Vec<Source>) {
     for &c in channels {
         if c == Channel::FaultSizeMm {
             sources.push(Source::FaultSize);
+        } else if c == Channel::ShaftSpeedRpm {
+            sources.push(Source::ShaftSpeed);
+        } else if c == Channel::TachV {
+            sources.push(Source::Tach);
         } else {
             sources.push(Source::Filtered(filtered.len()));
             filtered.push(c);
@@ -140,6 +173,12 @@ pub fn run(
         .then(|| (Rng::stream(config.seed, streams::MEASUREMENT_NOISE), config.output.noise_rms_m_s2));
     // The fault size at grid instants whose filtered frame has not come out yet (bounded by the latency).
     let mut pending_sizes: VecDeque<f64> = VecDeque::with_capacity(decimator.output_latency() + 2);
+    let mut speed = SpeedChannels {
+        schedule: config.operating.speed_profile.clone().map(|p| SpeedSchedule::new(p, config.output.settle_s)),
+        rate_rad_per_s: rpm_to_rad_per_s(config.operating.shaft_speed_rpm),
+        pulses_per_rev: f64::from(config.output.tach_pulses_per_rev),
+    };
+    let wants_speed = sources.iter().any(|s| matches!(s, Source::ShaftSpeed | Source::Tach));
     let mut chunk = new_chunk(0, 0, channels.len(), chunk_samples);
     let mut frames_out = 0u64;
     let mut emitted = 0u64;
@@ -160,7 +199,7 @@ pub fn run(
                 Channel::VelY => v[RING_Y],
                 Channel::DispX => u[RING_X],
                 Channel::DispY => u[RING_Y],
-                Channel::FaultSizeMm => 0.0,
+                Channel::FaultSizeMm | Channel::ShaftSpeedRpm | Channel::TachV => 0.0,
             };
         }
         if input_index.is_multiple_of(n as u64) && input_index >= settle_samples * n as u64 {
@@ -173,10 +212,14 @@ pub fn run(
                 // One size per output sample by construction; were it ever missing, the NaN is
                 // caught below as a non-finite output rather than emitted as a 0 mm defect.
                 let size_mm = pending_sizes.pop_front().unwrap_or(f64::NAN);
+                let (rpm, tach) =
+                    if wants_speed { speed.at(j as f64 / config.output.sample_rate_hz) } else { (f64::NAN, f64::NAN) };
                 for (c, source) in sources.iter().enumerate() {
                     let mut value = match *source {
                         Source::Filtered(i) => out[i],
                         Source::FaultSize => size_mm,
+                        Source::ShaftSpeed => rpm,
+                        Source::Tach => tach,
                     };
                     if let Some((rng, rms)) = noise.as_mut()
                         && matches!(channels[c], Channel::AccelX | Channel::AccelY)

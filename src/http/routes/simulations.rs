@@ -109,7 +109,7 @@ pub async fn create_simulation(
     let internal = |e: serde_json::Error| ApiError::Internal(e.to_string());
     let job = NewJob {
         request: serde_json::to_value(&simulation.request).map_err(internal)?,
-        fault_frequencies: serde_json::to_value(config.fault_frequencies).map_err(internal)?,
+        fault_frequencies: config.fault_frequencies_json().map_err(internal)?,
         plan,
         run: serde_json::to_value(&simulation.plan).map_err(internal)?,
         idempotency: tag,
