@@ -4,7 +4,8 @@
 //! Whole runs: the default request (UER204, 10 DOF, outer 0.3 mm, dt = 0.977 us), a healthy
 //! 6205 (11 DOF, the CWRU preset's operating point) and a 0.5 s staged-evolution run. Pieces, on
 //! the default case: one Newton iteration (force + tangent + arrowhead solve), one Newmark step,
-//! one decimator push. Memory: a counting global allocator gives the peak heap and the number of
+//! one decimator push. A constant 1800 rpm run against a ramp and a sine profile of the same
+//! case gives the cost of a varying speed (MODEL.md §9). Memory: a counting global allocator gives the peak heap and the number of
 //! allocations of a 0.5 s and a 2 s run. Timings are the thread's CPU time (wall time too for
 //! whole runs), the best of a few repetitions, as the machine is shared; the load average is
 //! printed with the figures.
@@ -323,6 +324,22 @@ fn main() {
     bench_run(
         "staged zheng2024-outer-2100, 0.5 s",
         r#"{"preset": "zheng2024-outer-2100", "output": {"duration_s": 0.5}}"#,
+    );
+    // The step cost with and without a varying speed (MODEL.md §9): the same bearing, load, fault
+    // and length, at a constant 1800 rpm and on a ramp 1200 -> 2400 rpm.
+    bench_run(
+        "constant 1800 rpm (UER204 outer 0.3 mm, 1 s)",
+        r#"{"operating": {"shaft_speed_rpm": 1800}, "output": {"channels": ["accel_y"]}}"#,
+    );
+    bench_run(
+        "ramp 1200 -> 2400 rpm (UER204 outer 0.3 mm, 1 s)",
+        r#"{"operating": {"speed_profile": {"kind": "ramp", "from_rpm": 1200, "to_rpm": 2400, "start_s": 0, "end_s": 1}},
+            "output": {"channels": ["accel_y"]}}"#,
+    );
+    bench_run(
+        "sine 1800 +/- 300 rpm at 2 Hz (UER204 outer 0.3 mm, 1 s)",
+        r#"{"operating": {"speed_profile": {"kind": "sine", "mean_rpm": 1800, "amplitude_rpm": 300, "frequency_hz": 2}},
+            "output": {"channels": ["accel_y"]}}"#,
     );
     bench_pieces();
     println!();

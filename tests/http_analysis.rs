@@ -137,3 +137,73 @@ async fn a_cwru_outer_race_recording_uploaded_as_mat_is_diagnosed_outer_race() {
     assert_eq!(r.json::<Value>().await.unwrap()["errors"][0]["pointer"], "/variable");
     server.shutdown().await;
 }
+
+#[tokio::test]
+async fn a_simulated_run_up_exported_as_csv_and_posted_back_with_its_tach_is_diagnosed_outer_race() {
+    let server = start_real(test_config()).await;
+    // The run-up preset: 1200 -> 2400 rpm over 4 s, 0.3 mm outer-race fault, with a little noise.
+    let (code, created) =
+        post(&server, &json!({"preset": "uer204-runup-outer", "output": {"noise_rms_m_s2": 0.5}, "seed": 4})).await;
+    assert_eq!(code, 202, "{created}");
+    let id = created["id"].as_str().unwrap().to_string();
+    let status = wait_status(&server, &id, |s| s["status"] == "succeeded" || s["status"] == "failed").await;
+    assert_eq!(status["status"], "succeeded", "{status}");
+    // The status document gives ranges in Hz, the orders fixed.
+    let ff = &status["fault_frequencies"];
+    assert!(
+        (f(&ff["bpfo_hz"]["min"]) - 61.66).abs() < 0.01 && (f(&ff["bpfo_hz"]["max"]) - 123.32).abs() < 0.01,
+        "{ff}"
+    );
+    assert!((f(&ff["orders"]["bpfo"]) - 3.0831).abs() < 1e-4, "{ff}");
+
+    // The spectrum of a variable-speed job is in orders without being asked.
+    let (code, s) = get_json(&server, &format!("/v1/simulations/{id}/spectrum")).await;
+    assert_eq!(code, 200, "{s}");
+    assert_eq!(
+        (s["spectrum"]["kind"].as_str(), s["spectrum"]["axis"].as_str()),
+        (Some("order_envelope"), Some("order"))
+    );
+    assert_eq!(s["diagnosis"]["verdict"], "outer_race", "{}", s["diagnosis"]);
+    let bpfo = marker(&s, "1xBPFO");
+    assert!((f(&bpfo["expected_hz"]) - 3.0831).abs() < 1e-3, "{bpfo}");
+
+    // The round trip a user would try: accel_y and tach_v as CSV, posted back with the tach column.
+    let csv = server
+        .client
+        .get(server.url(&format!("/v1/simulations/{id}/series?format=csv&channels=accel_y,tach_v")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(csv.status(), 200);
+    let body = csv.bytes().await.unwrap();
+    let r = server
+        .client
+        .post(server.url(
+            "/v1/analyses?bearing=UER204&unit=m/s%5E2&sample_rate_hz=25600&column=accel_y&tach=tach_v&tach_pulses_per_rev=1",
+        ))
+        .header("content-type", "text/csv")
+        .body(body.clone())
+        .send()
+        .await
+        .unwrap();
+    let code = r.status().as_u16();
+    let a: Value = r.json().await.unwrap();
+    assert_eq!(code, 200, "{a}");
+    assert_eq!(a["diagnosis"]["verdict"], "outer_race", "{}", a["diagnosis"]);
+    assert_eq!(a["spectrum"]["axis"], "order");
+    let (lo, hi) = (f(&a["shaft_speed"]["min_rpm"]), f(&a["shaft_speed"]["max_rpm"]));
+    assert!((lo / 1200.0 - 1.0).abs() < 0.02 && (hi / 2400.0 - 1.0).abs() < 0.02, "{lo}-{hi} rpm");
+    assert!(a["shaft_speed"]["speed_curve"].as_array().unwrap().len() > 10);
+    // Without a speed the upload is refused, naming it.
+    let r = server
+        .client
+        .post(server.url("/v1/analyses?bearing=UER204&unit=m/s%5E2&sample_rate_hz=25600&column=accel_y"))
+        .header("content-type", "text/csv")
+        .body(body)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    let p: Value = r.json().await.unwrap();
+    assert!(p.to_string().contains("shaft_speed_rpm"), "{p}");
+}

@@ -4,7 +4,9 @@
 use super::frequencies::{check_rpm, resolve_bearing};
 use super::print_out;
 use crate::signal::recording::{Column, DecodeOptions, Format, Unit, decode};
-use crate::signal::{Analysis, AnalysisOptions, SignalError, SpectrumPlanner, analyze_recording};
+use crate::signal::{
+    Analysis, AnalysisOptions, SignalError, SpectrumPlanner, SpeedSource, analyze_recording_with_speed,
+};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -22,9 +24,19 @@ pub struct AnalyzeArgs {
     /// Explicit geometry as JSON, the request's `geometry` object.
     #[arg(long, value_name = "JSON")]
     pub geometry: Option<String>,
-    /// Nominal shaft speed (rpm).
-    #[arg(long)]
-    pub rpm: f64,
+    /// Nominal shaft speed (rpm); not needed with --tach or --speed-table.
+    #[arg(long, required_unless_present_any = ["tach", "speed_table"])]
+    pub rpm: Option<f64>,
+    /// The tach: CSV column (index or header), MATLAB variable or WAV channel of the same file;
+    /// the speed comes from its rising edges and the analysis is in orders.
+    #[arg(long, value_name = "COLUMN", conflicts_with_all = ["rpm", "speed_table"])]
+    pub tach: Option<String>,
+    /// Rising edges of the tach per revolution (e.g. 1024 for an encoder).
+    #[arg(long = "tach-pulses-per-rev", value_name = "N", default_value_t = 1)]
+    pub tach_pulses_per_rev: u32,
+    /// A speed table: a text file of lines "t_s,rpm" (or JSON [[t_s, rpm], ...]); the analysis is in orders.
+    #[arg(long = "speed-table", value_name = "FILE", conflicts_with = "rpm")]
+    pub speed_table: Option<PathBuf>,
     /// Unit of the samples: g, m/s^2, mm/s^2, in/s^2, m/s, mm/s, um/s, in/s (velocity is differentiated).
     #[arg(long)]
     pub unit: String,
@@ -88,6 +100,8 @@ fn flag_of(parameter: &str) -> Option<&'static str> {
         "format" => "--format",
         "band_low_hz" | "band_high_hz" => "--band",
         "shaft_speed_rpm" => "--rpm",
+        "tach" | "tach_pulses_per_rev" => "--tach",
+        "speed_table" => "--speed-table",
         "file" | "samples" => return None,
         _ => "--options",
     })
@@ -111,8 +125,37 @@ fn parse_band(text: &str) -> Result<(f64, f64), String> {
     }
 }
 
+/// A speed table file: JSON [[t, rpm], ...] or lines "t,rpm" (comments with #, a header line skipped).
+fn read_speed_table(path: &std::path::Path) -> Result<Vec<(f64, f64)>, Failure> {
+    let text = std::fs::read_to_string(path).map_err(|e| Failure::Input(format!("{}: {e}", path.display())))?;
+    if text.trim_start().starts_with('[') {
+        let points: Vec<[f64; 2]> = serde_json::from_str(&text)
+            .map_err(|e| Failure::Input(format!("--speed-table {}: {e}", path.display())))?;
+        return Ok(points.iter().map(|p| (p[0], p[1])).collect());
+    }
+    let mut points = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split([',', ';', '\t', ' ']).filter(|f| !f.is_empty()).collect();
+        match fields.as_slice() {
+            [t, r] => match (t.parse::<f64>(), r.parse::<f64>()) {
+                (Ok(t), Ok(r)) => points.push((t, r)),
+                _ if points.is_empty() && i == 0 => continue,
+                _ => return Err(Failure::Input(format!("--speed-table line {}: expected t_s,rpm", i + 1))),
+            },
+            _ => return Err(Failure::Input(format!("--speed-table line {}: expected t_s,rpm", i + 1))),
+        }
+    }
+    Ok(points)
+}
+
 fn analyze_file(args: &AnalyzeArgs) -> Result<Analysis, Failure> {
-    check_rpm(args.rpm).map_err(Failure::Input)?;
+    if let Some(rpm) = args.rpm {
+        check_rpm(rpm).map_err(Failure::Input)?;
+    }
     let bearing = resolve_bearing(args.bearing.as_deref(), args.geometry.as_deref()).map_err(Failure::Input)?;
     let unit: Unit = args.unit.parse().map_err(signal_failure)?;
     let mut options: AnalysisOptions = match &args.options {
@@ -142,8 +185,28 @@ fn analyze_file(args: &AnalyzeArgs) -> Result<Analysis, Failure> {
     decode_options.variable = args.variable.clone();
     decode_options.column = args.column.as_deref().map(Column::parse);
     let recording = decode(&bytes, format, &decode_options).map_err(signal_failure)?;
+    let tach = match &args.tach {
+        Some(t) => {
+            let mut o = DecodeOptions::new(Unit::MetrePerSecondSquared);
+            o.sample_rate_hz = args.sample_rate;
+            if format == Format::Mat {
+                o.variable = Some(t.clone());
+            } else {
+                o.column = Some(Column::parse(t));
+            }
+            Some(decode(&bytes, format, &o).map_err(|e| Failure::Input(format!("--tach: {e}")))?)
+        }
+        None => None,
+    };
+    let table = args.speed_table.as_deref().map(read_speed_table).transpose()?;
+    let speed = match (&tach, &table, args.rpm) {
+        (Some(t), _, _) => SpeedSource::Tach { samples: &t.samples_m_s2, pulses_per_rev: args.tach_pulses_per_rev },
+        (None, Some(points), _) => SpeedSource::Table(points),
+        (None, None, Some(rpm)) => SpeedSource::Nominal(rpm),
+        (None, None, None) => return Err(Failure::Input("give --rpm, --tach or --speed-table".into())),
+    };
     let mut planner = SpectrumPlanner::new();
-    analyze_recording(&recording, &bearing.geometry, args.rpm, &options, &mut planner).map_err(signal_failure)
+    analyze_recording_with_speed(&recording, &bearing.geometry, speed, &options, &mut planner).map_err(signal_failure)
 }
 
 /// The human-readable report.
@@ -162,6 +225,9 @@ fn report(args: &AnalyzeArgs, a: &Analysis) -> String {
     }
     let bearing = args.bearing.as_deref().unwrap_or("explicit geometry");
     out.push_str(&format!("  bearing {bearing}, shaft {:.1} rpm ({})\n", a.shaft_speed.used_rpm, a.shaft_speed.note));
+    if let (Some(lo), Some(hi)) = (a.shaft_speed.min_rpm, a.shaft_speed.max_rpm) {
+        out.push_str(&format!("  speed {lo:.1}-{hi:.1} rpm: spectra in orders of the shaft frequency\n"));
+    }
     let f = &a.fault_frequencies;
     out.push_str(&format!(
         "  f_r {:.2} Hz, FTF {:.2} Hz, BPFO {:.2} Hz, BPFI {:.2} Hz, BSF {:.2} Hz, 2BSF {:.2} Hz\n\n",

@@ -26,7 +26,7 @@ enum Command {
     /// Print a bearing's fault frequencies at a shaft speed.
     Frequencies(frequencies::FrequenciesArgs),
     /// Analyse a measured recording: indicators, envelope lines, fault markers, verdict.
-    Analyze(analyze::AnalyzeArgs),
+    Analyze(Box<analyze::AnalyzeArgs>),
     /// Print the OpenAPI document.
     Openapi(openapi::OpenapiArgs),
 }
@@ -38,7 +38,7 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => serve::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Frequencies(args) => frequencies::run(args),
-        Command::Analyze(args) => analyze::run(args),
+        Command::Analyze(args) => analyze::run(*args),
         Command::Openapi(args) => openapi::run(args),
     }
 }

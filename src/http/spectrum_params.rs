@@ -20,7 +20,9 @@ const ACCELERATION_UNIT: &str = "m/s^2";
 #[serde(deny_unknown_fields)]
 #[into_params(parameter_in = Query)]
 pub struct SpectrumParams {
-    /// `envelope` (default: the squared-envelope spectrum) or `fft` (the amplitude spectrum).
+    /// `envelope` (the squared-envelope spectrum; the default at constant speed), `fft` (the amplitude
+    /// spectrum), `order_envelope` (the envelope resampled in shaft angle, in orders; the default when
+    /// the job's speed varies) or `order` (the signal resampled in angle).
     #[param(value_type = Option<SpectrumKind>)]
     pub kind: Option<String>,
     /// The acceleration channel to analyse (default `accel_y` when the job has it, else `accel_x`).
@@ -82,11 +84,22 @@ pub fn validate(params: &SpectrumParams, record: &JobRecord) -> Result<SpectrumR
     let nyquist = plan.sample_rate_hz / 2.0;
     let mut errors = Vec::new();
     // Read here rather than by serde so an unknown kind is a 422 naming the choices, like the other values.
+    let variable_speed = record
+        .request
+        .pointer("/operating/speed_profile/kind")
+        .and_then(|k| k.as_str())
+        .is_some_and(|k| k != "constant");
     let kind = match params.kind.as_deref() {
+        None if variable_speed => SpectrumKind::OrderEnvelope,
         None | Some("envelope") => SpectrumKind::Envelope,
         Some("fft") => SpectrumKind::Fft,
+        Some("order") => SpectrumKind::Order,
+        Some("order_envelope") => SpectrumKind::OrderEnvelope,
         Some(other) => {
-            errors.push(field("/kind", format!("{other:?} is not a spectrum kind: envelope or fft")));
+            errors.push(field(
+                "/kind",
+                format!("{other:?} is not a spectrum kind: envelope, fft, order or order_envelope"),
+            ));
             SpectrumKind::Envelope
         }
     };
@@ -217,7 +230,7 @@ impl SpectrumRequest {
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 struct Key {
     job: JobId,
-    fft: bool,
+    kind: SpectrumKind,
     channel: usize,
     band: Option<(u64, u64)>,
     max_hz: Option<u64>,
@@ -228,7 +241,7 @@ impl Key {
     fn of(job: JobId, r: &SpectrumRequest) -> Self {
         Self {
             job,
-            fft: r.kind == SpectrumKind::Fft,
+            kind: r.kind,
             channel: r.channel_index,
             band: r.band_hz.map(|(l, h)| (l.to_bits(), h.to_bits())),
             max_hz: r.max_hz.map(f64::to_bits),

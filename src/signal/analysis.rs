@@ -39,7 +39,7 @@ pub const MAX_SIDEBANDS: u32 = 10;
 pub const MAX_LINES: usize = 100;
 
 /// Which spectrum the document carries.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum SpectrumKind {
     /// Squared-envelope spectrum, amplitudes in (m/s^2)^2.
@@ -836,6 +836,62 @@ fn angle_spectrum(
     (Spectrum { resolution_hz: samples_per_rev / m as f64, amplitudes }, mean)
 }
 
+/// Where the shaft speed of a recording comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpeedSource<'a> {
+    /// A nominal constant speed (rpm): the analysis in Hz.
+    Nominal(f64),
+    /// A speed table: points (t in s from the record's start, rpm), linear between them.
+    Table(&'a [(f64, f64)]),
+    /// A tach signal of the record's length and rate, with its pulses per revolution.
+    Tach {
+        /// The tach samples (any unit: the threshold is halfway between its levels).
+        samples: &'a [f64],
+        /// Rising edges per revolution.
+        pulses_per_rev: u32,
+    },
+}
+
+/// Analyses a decoded recording at the speed `speed` gives: in Hz at a nominal speed, in orders
+/// (by computed order tracking) from a speed table or a tach.
+pub fn analyze_recording_with_speed(
+    recording: &Recording,
+    bearing: &Geometry,
+    speed: SpeedSource<'_>,
+    options: &AnalysisOptions,
+    planner: &mut SpectrumPlanner,
+) -> Result<Analysis, SignalError> {
+    let x = &recording.samples_m_s2;
+    let fs = recording.sample_rate_hz;
+    let mut analysis = match speed {
+        SpeedSource::Nominal(rpm) => return analyze_recording(recording, bearing, rpm, options, planner),
+        SpeedSource::Table(points) => {
+            let curve = AngleCurve::from_speed_table(points, x.len() as f64 / fs)?;
+            analyze_orders(x, fs, bearing, &curve, options, planner)?
+        }
+        SpeedSource::Tach { samples, pulses_per_rev } => {
+            if samples.len() != x.len() {
+                return Err(SignalError::TachLengthMismatch { tach: samples.len(), samples: x.len() });
+            }
+            let (curve, edges) = AngleCurve::from_tach(samples, fs, pulses_per_rev)?;
+            let mut a = analyze_orders(x, fs, bearing, &curve, options, planner)?;
+            a.notes.push(format!(
+                "speed from {} tach edges at threshold {:.3} ({pulses_per_rev} per revolution)",
+                edges.times_s.len(),
+                edges.threshold
+            ));
+            a
+        }
+    };
+    analysis.recording = Some(RecordingInfo {
+        source: recording.source.clone(),
+        declared_unit: recording.declared_unit.name().to_string(),
+        conversion: recording.conversion.clone(),
+        file_sample_rate_hz: recording.file_sample_rate_hz,
+    });
+    Ok(analysis)
+}
+
 /// Analyses a decoded recording: [`analyze`] with the recording's provenance in the document.
 pub fn analyze_recording(
     recording: &Recording,
@@ -898,6 +954,41 @@ mod tests {
         let json = serde_json::to_value(&outer).unwrap();
         assert_eq!(json["diagnosis"]["verdict"], "outer_race");
         assert!(!serde_json::to_string(&outer).unwrap().contains("null,null"));
+    }
+
+    #[test]
+    fn a_constant_speed_record_analysed_in_orders_gives_the_same_verdict_as_in_hz() {
+        let g = cwru_de();
+        let rpm = 1797.0;
+        let f = FaultFrequencies::at_rpm(&g, rpm);
+        let mut planner = SpectrumPlanner::new();
+        let hz = AnalysisOptions::default();
+        let orders = AnalysisOptions { kind: SpectrumKind::OrderEnvelope, ..AnalysisOptions::default() };
+        let cases = [
+            (record(f.bpfo_hz, None, 11), Verdict::OuterRace),
+            (record(f.bpfi_hz, Some((f.shaft_hz, 0.8)), 12), Verdict::InnerRace),
+            (Noise::new(13).gaussian(1 << 17, 1.0), Verdict::None),
+        ];
+        for (x, expected) in cases {
+            let a = analyze(&x, 12_000.0, &g, rpm, &hz, &mut planner).unwrap();
+            let b = analyze(&x, 12_000.0, &g, rpm, &orders, &mut planner).unwrap();
+            assert_eq!(a.diagnosis.verdict, expected, "{:#?}", a.diagnosis.evidence);
+            assert_eq!(b.diagnosis.verdict, expected, "{:#?}", b.diagnosis.evidence);
+            assert_eq!(b.spectrum.axis, SpectrumAxis::Order);
+            assert_eq!(b.envelope_band.low_hz, a.envelope_band.low_hz);
+            if expected == Verdict::OuterRace {
+                // The line sits at BPFO's order, 3.5848.
+                let m = b.markers.iter().find(|m| m.is_fundamental() && m.family == Family::OuterRace).unwrap();
+                assert!((m.expected_hz - 3.5848).abs() < 1e-3, "{}", m.expected_hz);
+                assert!(m.prominence.unwrap() > 10.0);
+            }
+        }
+        // The order spectrum of the raw signal is served too.
+        let raw = AnalysisOptions { kind: SpectrumKind::Order, ..AnalysisOptions::default() };
+        let x = record(f.bpfo_hz, None, 14);
+        let c = analyze(&x, 12_000.0, &g, rpm, &raw, &mut planner).unwrap();
+        assert_eq!((c.spectrum.kind, c.spectrum.amplitude_unit.as_str()), (SpectrumKind::Order, "m/s^2"));
+        assert_eq!(c.diagnosis.verdict, Verdict::OuterRace);
     }
 
     #[test]

@@ -368,6 +368,14 @@ pub enum SignalError {
         /// The median of the neighbouring intervals (s).
         expected_s: f64,
     },
+    /// A tach channel of another length than the signal.
+    #[error("tach: {tach} samples against the signal's {samples}: the tach must be sampled with the signal")]
+    TachLengthMismatch {
+        /// Tach samples.
+        tach: usize,
+        /// Signal samples.
+        samples: usize,
+    },
     /// A speed table that does not describe a turning shaft over the record.
     #[error("speed_table: point {index}: {reason}")]
     SpeedTableInvalid {
@@ -419,7 +427,11 @@ impl SignalError {
             | VariableUnsupported { .. }
             | VariableNotVector { .. } => "variable",
             SampleRateRequired { .. } | SampleRateContradicts { .. } => "sample_rate_hz",
-            TachFlat { .. } | TachTooFewEdges { .. } | TachMissingPulse { .. } | TachExtraPulse { .. } => "tach",
+            TachFlat { .. }
+            | TachTooFewEdges { .. }
+            | TachMissingPulse { .. }
+            | TachExtraPulse { .. }
+            | TachLengthMismatch { .. } => "tach",
             SpeedTableInvalid { .. } | SpeedTooLow { .. } => "speed_table",
         }
     }

@@ -25,7 +25,7 @@ pub mod window;
 
 pub use analysis::{
     Analysis, AnalysisOptions, BandChoice, BandSource, RecordingInfo, SpectrumAxis, SpectrumDocument, SpectrumKind,
-    analyze, analyze_orders, analyze_recording,
+    SpeedSource, analyze, analyze_orders, analyze_recording, analyze_recording_with_speed,
 };
 pub use diagnosis::{Diagnosis, DiagnosisSettings, Verdict, diagnose};
 pub use envelope::{Band, EnvelopeSpectrum, squared_envelope_spectrum};

@@ -90,7 +90,8 @@ pub fn tach_edges(samples: &[f64], sample_rate_hz: f64) -> Result<TachEdges, Sig
     let low = at(&mut sub, 0.05);
     let high = at(&mut sub, 0.95);
     let swing = high - low;
-    if !(swing > 1e-9 * high.abs().max(low.abs()).max(1e-12)) {
+    // NaN-proof: a swing that is not clearly positive is flat.
+    if swing.is_nan() || swing <= 1e-9 * high.abs().max(low.abs()).max(1e-12) {
         return Err(SignalError::TachFlat { swing });
     }
     let threshold = low + 0.5 * swing;
@@ -178,7 +179,7 @@ impl AngleCurve {
             times_s.windows(2).zip(angles_rad.windows(2)).map(|(t, a)| (a[1] - a[0]) / (t[1] - t[0])).collect();
         let lo = rates.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = rates.iter().copied().fold(0.0, f64::max);
-        if !(rpm(lo) >= MIN_ORDER_TRACKING_RPM) {
+        if lo.is_nan() || rpm(lo) < MIN_ORDER_TRACKING_RPM {
             let at = rates.iter().position(|&r| r == lo).map_or(0.0, |i| times_s[i]);
             return Err(SignalError::SpeedTooLow { rpm: rpm(lo), time_s: at, min_rpm: MIN_ORDER_TRACKING_RPM });
         }

@@ -672,6 +672,13 @@ fn fill_speed_profile(spec: &SpeedProfileSpec, errors: &mut FieldErrors) -> Opti
     (errors.count() == count).then_some(profile)
 }
 
+/// A request's speed profile in SI units (`None` for `constant`), or its problems.
+pub fn speed_profile(spec: &SpeedProfileSpec) -> Result<Option<SpeedProfile>, Vec<FieldError>> {
+    let mut errors = FieldErrors::new();
+    let profile = fill_speed_profile(spec, &mut errors);
+    errors.finish(profile)
+}
+
 /// The tach must have at least four samples per period at the highest speed, or edges are lost.
 fn check_tach(operating: &Operating, output: &Output, errors: &mut FieldErrors) {
     if !output.channels.contains(&Channel::TachV) {
@@ -1222,6 +1229,78 @@ mod tests {
         .unwrap();
         assert_eq!(sim.config.bearing.geometry.balls, 9);
         assert_eq!(sim.config.fault.unwrap().size, SizeConfig::Constant { size_m: 0.2e-3 });
+    }
+
+    #[test]
+    fn speed_profiles_are_checked_with_pointers() {
+        let profile = |p: &str| pointers(&format!(r#"{{"operating": {{"speed_profile": {p}}}}}"#));
+        assert_eq!(
+            profile(r#"{"kind": "ramp", "from_rpm": -5, "to_rpm": 2400, "start_s": 0, "end_s": 4}"#),
+            ["/operating/speed_profile/from_rpm"]
+        );
+        assert_eq!(
+            profile(r#"{"kind": "ramp", "from_rpm": 1200, "to_rpm": 40000, "start_s": 0, "end_s": 4}"#),
+            ["/operating/speed_profile/to_rpm"]
+        );
+        assert_eq!(
+            profile(r#"{"kind": "ramp", "from_rpm": 1200, "to_rpm": 2400, "start_s": 3, "end_s": 2}"#),
+            ["/operating/speed_profile/end_s"]
+        );
+        assert_eq!(
+            profile(r#"{"kind": "table", "points": [[0, 1000], [0.5, 1200], [0.5, 1300]]}"#),
+            ["/operating/speed_profile/points/2/0"]
+        );
+        assert_eq!(
+            profile(r#"{"kind": "table", "points": [[0, 1000], [0.5, -3]]}"#),
+            ["/operating/speed_profile/points/1/1"]
+        );
+        // A step: 2000 rpm in a millisecond.
+        let e = norm(r#"{"operating": {"speed_profile": {"kind": "table", "points": [[0, 1000], [0.001, 3000]]}}}"#)
+            .unwrap_err();
+        assert_eq!(e[0].pointer, "/operating/speed_profile/points/1/1");
+        assert!(e[0].message.contains("rpm/s"), "{}", e[0].message);
+        assert_eq!(
+            profile(r#"{"kind": "sine", "mean_rpm": 1000, "amplitude_rpm": 1000, "frequency_hz": 1}"#),
+            ["/operating/speed_profile/amplitude_rpm"]
+        );
+        assert_eq!(
+            profile(r#"{"kind": "table", "points": [[0, 5], [1, 1000]]}"#),
+            ["/operating/speed_profile/points/0/1"]
+        );
+        let many: Vec<[f64; 2]> = (0..20_000).map(|i| [i as f64, 1000.0]).collect();
+        let e = norm(&format!(
+            r#"{{"operating": {{"speed_profile": {{"kind": "table", "points": {}}}}}}}"#,
+            serde_json::to_string(&many).unwrap()
+        ))
+        .unwrap_err();
+        assert_eq!(e.len(), 1);
+        assert_eq!(e[0].pointer, "/operating/speed_profile/points");
+        // Too many tach pulses for the sample rate.
+        assert_eq!(
+            pointers(r#"{"output": {"tach_pulses_per_rev": 4096, "channels": ["tach_v"]}}"#),
+            ["/output/tach_pulses_per_rev"]
+        );
+        assert_eq!(pointers(r#"{"output": {"tach_pulses_per_rev": 0}}"#), ["/output/tach_pulses_per_rev"]);
+    }
+
+    #[test]
+    fn a_ramp_runs_from_its_first_speed_and_reports_ranges() {
+        let sim = norm(r#"{"operating": {"speed_profile": {"kind": "ramp", "from_rpm": 1200, "to_rpm": 2400, "start_s": 0, "end_s": 4}},
+            "output": {"duration_s": 2}}"#)
+            .unwrap();
+        let c = &sim.config;
+        assert_eq!(c.operating.shaft_speed_rpm, 1200.0);
+        assert_eq!(c.speed_range_rpm(), (1200.0, 1800.0));
+        let r = c.fault_frequency_ranges.unwrap();
+        assert!((r.bpfo_hz.min - 3.0831 * 20.0).abs() < 0.01 && (r.bpfo_hz.max - 3.0831 * 30.0).abs() < 0.01);
+        let json = c.fault_frequencies_json().unwrap();
+        assert!(json.pointer("/bpfo_hz/min").is_some() && json.pointer("/orders/bpfo").is_some(), "{json}");
+        // The echo is a fixed point, with shaft_speed_rpm at the profile's start.
+        assert_eq!(sim.request.operating.as_ref().unwrap().shaft_speed_rpm, Some(1200.0));
+        let again = normalize(&sim.request, &Limits::default()).unwrap();
+        assert_eq!(again.config, sim.config);
+        // A constant speed keeps the single frequencies.
+        assert!(norm("{}").unwrap().config.fault_frequency_ranges.is_none());
     }
 
     #[test]

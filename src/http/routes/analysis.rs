@@ -8,9 +8,13 @@ use crate::http::problem::Problem;
 use crate::http::spectrum_params::{BandOrigin, SpectrumParams, validate};
 use crate::http::state::AppState;
 use crate::http::views::SimulationSpectrum;
+use crate::model::SpeedSchedule;
 use crate::signal::analysis::MAX_ANALYSIS_SAMPLES;
 use crate::signal::recording::{Column, DecodeOptions, Format, Unit, decode, from_samples};
-use crate::signal::{Analysis, AnalysisOptions, ErrorScope, SignalError, SpectrumKind, analyze, analyze_recording};
+use crate::signal::{
+    Analysis, AnalysisOptions, AngleCurve, ErrorScope, SignalError, SpectrumKind, SpeedSource, analyze, analyze_orders,
+    analyze_recording_with_speed,
+};
 use crate::sim::SimulationRequest;
 use crate::store::{JobStatus, read_channel};
 use crate::validation::{FieldError, FieldErrors};
@@ -29,6 +33,23 @@ fn json_document(bytes: Bytes) -> Response {
     let mut response = bytes.into_response();
     response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
     response
+}
+
+/// The shaft angle of a stored request's speed profile over `duration_s` of output, or `None` at
+/// constant speed.
+fn angle_curve_of(request: &serde_json::Value, duration_s: f64) -> Result<Option<AngleCurve>, ApiError> {
+    let request: SimulationRequest = serde_json::from_value(request.clone())
+        .map_err(|e| ApiError::Internal(format!("a stored request does not parse: {e}")))?;
+    let Some(spec) = request.operating.and_then(|o| o.speed_profile) else { return Ok(None) };
+    let profile = crate::sim::normalize::speed_profile(&spec)
+        .map_err(|e| ApiError::Internal(format!("a stored speed profile is invalid: {e:?}")))?;
+    let Some(profile) = profile else { return Ok(None) };
+    // The profile's exact angle on a grid of half a millisecond, from the first output sample.
+    let mut schedule = SpeedSchedule::new(profile, 0.0);
+    let steps = (duration_s * 2000.0).ceil().max(2.0) as usize;
+    let times: Vec<f64> = (0..=steps).map(|i| duration_s * i as f64 / steps as f64).collect();
+    let angles: Vec<f64> = times.iter().map(|&t| schedule.output_angle(t)).collect();
+    AngleCurve::from_samples(times, angles).map(Some).map_err(|e| ApiError::from_signal(&e, None))
 }
 
 /// The bearing geometry and shaft speed of a normalised request (every default is filled in there).
@@ -95,9 +116,16 @@ pub async fn get_spectrum(
     let store = app.store().clone();
     let channel = request.channel_index;
     let samples = usize::try_from(record.plan.total_samples).unwrap_or(0);
+    let curve = angle_curve_of(&record.request, samples as f64 / fs)?;
     let load = async move { Ok(read_channel(&*store, id, channel, samples).await?) };
-    let outcome =
-        app.analyses().run_on(load, move |x, planner| analyze(&x, fs, &geometry, rpm, &options, planner)).await?;
+    let outcome = app
+        .analyses()
+        .run_on(load, move |x, planner| match &curve {
+            // A varying speed: spectra in Hz smear, orders are what the diagnosis reads.
+            Some(curve) => analyze_orders(&x, fs, &geometry, curve, &options, planner),
+            None => analyze(&x, fs, &geometry, rpm, &options, planner),
+        })
+        .await?;
     let mut analysis = outcome.map_err(|e| ApiError::from_signal(&e, spectrum_pointer(&e)))?;
     let band = &analysis.envelope_band;
     match origin {
@@ -142,8 +170,20 @@ pub struct AnalysisRequest {
     pub unit: String,
     /// The bearing, as in a simulation request: a catalog `designation` or an explicit `geometry`.
     pub bearing: BearingSpec,
-    /// Nominal shaft speed (rpm).
-    pub shaft_speed_rpm: f64,
+    /// Nominal shaft speed (rpm); required unless `speed_table` or `tach` gives the speed.
+    #[serde(default)]
+    pub shaft_speed_rpm: Option<f64>,
+    /// A varying speed: points [t_s, rpm] from the record's start, times increasing, linear between
+    /// them; the analysis is then in orders (computed order tracking).
+    #[serde(default)]
+    pub speed_table: Option<Vec<[f64; 2]>>,
+    /// A tach signal sampled with `samples` (any unit: the threshold is halfway between its low and
+    /// high levels, 2.5 V for 0-5 V pulses); the analysis is then in orders.
+    #[serde(default, deserialize_with = "bounded_optional_samples")]
+    pub tach: Option<Vec<f64>>,
+    /// Rising edges of `tach` per revolution, 1..=65536; default 1.
+    #[serde(default)]
+    pub tach_pulses_per_rev: Option<u32>,
     /// Envelope band [low, high] (Hz); default: chosen by the fast kurtogram.
     #[serde(default)]
     pub band_hz: Option<[f64; 2]>,
@@ -194,6 +234,10 @@ fn bounded_samples<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<
     deserializer.deserialize_seq(Bounded)
 }
 
+fn bounded_optional_samples<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<Option<Vec<f64>>, D::Error> {
+    bounded_samples(deserializer).map(Some)
+}
+
 /// Query of a raw upload to `POST /v1/analyses` (CSV, WAV or MAT v5 body).
 #[derive(Debug, Default, Deserialize, IntoParams)]
 #[serde(deny_unknown_fields)]
@@ -223,11 +267,21 @@ pub struct UploadParams {
     pub harmonics: Option<u32>,
     /// Refine the shaft speed from the shaft lines within +/- 3 % of nominal (default false).
     pub refine_speed: Option<bool>,
+    /// The tach: a CSV column (index or header), a MATLAB variable or a WAV channel index; the
+    /// speed then comes from its rising edges and the analysis is in orders (`shaft_speed_rpm`
+    /// is not needed).
+    pub tach: Option<String>,
+    /// Rising edges of the tach per revolution, 1..=65536 (default 1; an encoder has e.g. 1024).
+    pub tach_pulses_per_rev: Option<u32>,
 }
 
 impl crate::http::extract::QueryParams for UploadParams {
     fn expects(name: &str) -> Option<String> {
-        (name == "harmonics").then(|| "an integer in 1..=20".into())
+        match name {
+            "harmonics" => Some("an integer in 1..=20".into()),
+            "tach_pulses_per_rev" => Some("an integer in 1..=65536".into()),
+            _ => None,
+        }
     }
 }
 
@@ -305,7 +359,22 @@ async fn analyse_json(app: &AppState, body: &[u8]) -> Result<Analysis, ApiError>
     if !errors.is_empty() {
         return Err(ApiError::Validation(errors.into_vec()));
     }
-    let (samples, rate, rpm) = (request.samples, request.sample_rate_hz, request.shaft_speed_rpm);
+    let given = [request.shaft_speed_rpm.is_some(), request.speed_table.is_some(), request.tach.is_some()];
+    if given.iter().filter(|&&g| g).count() != 1 {
+        return Err(ApiError::Validation(vec![FieldError {
+            pointer: "/shaft_speed_rpm".into(),
+            message: "give the speed one way: shaft_speed_rpm (constant), speed_table or tach".into(),
+        }]));
+    }
+    if request.tach_pulses_per_rev.is_some() && request.tach.is_none() {
+        return Err(ApiError::Validation(vec![FieldError {
+            pointer: "/tach_pulses_per_rev".into(),
+            message: "applies with tach only".into(),
+        }]));
+    }
+    let table: Option<Vec<(f64, f64)>> = request.speed_table.map(|t| t.iter().map(|p| (p[0], p[1])).collect());
+    let (tach, pulses) = (request.tach, request.tach_pulses_per_rev.unwrap_or(1));
+    let (samples, rate, rpm) = (request.samples, request.sample_rate_hz, request.shaft_speed_rpm.unwrap_or(0.0));
     let outcome: Outcome = app
         .analyses()
         .run(move |planner| {
@@ -316,7 +385,12 @@ async fn analyse_json(app: &AppState, body: &[u8]) -> Result<Analysis, ApiError>
                 let p = json_pointer(&e, band_given);
                 (e, p)
             })?;
-            analyze_recording(&recording, &bearing.geometry, rpm, &options, planner).map_err(|e| {
+            let speed = match (&table, &tach) {
+                (Some(points), _) => SpeedSource::Table(points),
+                (None, Some(t)) => SpeedSource::Tach { samples: t, pulses_per_rev: pulses },
+                (None, None) => SpeedSource::Nominal(rpm),
+            };
+            analyze_recording_with_speed(&recording, &bearing.geometry, speed, &options, planner).map_err(|e| {
                 let p = json_pointer(&e, band_given);
                 (e, p)
             })
@@ -334,8 +408,11 @@ async fn analyse_upload(app: &AppState, format: Format, query: &str, body: Bytes
         }
     };
     required("bearing", params.bearing.is_some());
-    required("shaft_speed_rpm", params.shaft_speed_rpm.is_some());
+    required("shaft_speed_rpm", params.shaft_speed_rpm.is_some() || params.tach.is_some());
     required("unit", params.unit.is_some());
+    if params.tach_pulses_per_rev.is_some() && params.tach.is_none() {
+        errors.push("/tach_pulses_per_rev", "applies with tach only");
+    }
     let unit =
         params.unit.as_deref().and_then(|u| unit_of(u, "/unit").map_err(|e| errors.push(e.pointer, e.message)).ok());
     let bearing = params.bearing.as_ref().and_then(|name| {
@@ -344,8 +421,8 @@ async fn analyse_upload(app: &AppState, format: Format, query: &str, body: Bytes
             .map_err(|errs| errs.into_iter().for_each(|e| errors.push("/bearing", e.message)))
             .ok()
     });
-    let (Some(unit), Some(bearing), Some(rpm), true) = (unit, bearing, params.shaft_speed_rpm, errors.is_empty())
-    else {
+    let rpm_or_tach = params.shaft_speed_rpm.or(params.tach.as_ref().map(|_| 0.0));
+    let (Some(unit), Some(bearing), Some(rpm), true) = (unit, bearing, rpm_or_tach, errors.is_empty()) else {
         return Err(ApiError::Validation(errors.into_vec()));
     };
     let max_samples = app.config().limits.max_upload_samples;
@@ -356,6 +433,15 @@ async fn analyse_upload(app: &AppState, format: Format, query: &str, body: Bytes
         max_samples,
         ..DecodeOptions::new(unit)
     };
+    // The tach read raw from the same file: another column, variable or channel.
+    let tach_options = params.tach.as_ref().map(|t| DecodeOptions {
+        sample_rate_hz: params.sample_rate_hz,
+        column: (format != Format::Mat).then(|| Column::parse(t)),
+        variable: (format == Format::Mat).then(|| t.clone()),
+        max_samples,
+        ..DecodeOptions::new(Unit::MetrePerSecondSquared)
+    });
+    let pulses = params.tach_pulses_per_rev.unwrap_or(1);
     let defaults = AnalysisOptions::default();
     let options = AnalysisOptions {
         kind: params.kind.unwrap_or(defaults.kind),
@@ -374,8 +460,16 @@ async fn analyse_upload(app: &AppState, format: Format, query: &str, body: Bytes
                 (e, p)
             };
             let recording = decode(&body, format, &decode_options).map_err(with_pointer)?;
+            let tach = match &tach_options {
+                Some(o) => Some(decode(&body, format, o).map_err(|e| (e, Some("/tach".to_string())))?),
+                None => None,
+            };
             drop(body);
-            analyze_recording(&recording, &bearing.geometry, rpm, &options, planner).map_err(with_pointer)
+            let speed = match &tach {
+                Some(t) => SpeedSource::Tach { samples: &t.samples_m_s2, pulses_per_rev: pulses },
+                None => SpeedSource::Nominal(rpm),
+            };
+            analyze_recording_with_speed(&recording, &bearing.geometry, speed, &options, planner).map_err(with_pointer)
         })
         .await?;
     outcome.map_err(|(e, pointer)| match e {
