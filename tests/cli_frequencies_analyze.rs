@@ -221,3 +221,69 @@ fn analyze_cwru_130_prints_the_verdict_where_the_api_puts_it() {
     let bpfo = v["markers"].as_array().unwrap().iter().find(|m| m["label"] == "1xBPFO").unwrap();
     assert!((bpfo["found_hz"].as_f64().unwrap() / 107.3 - 1.0).abs() < 0.01, "{bpfo}");
 }
+
+/// A run-up record for the CWRU drive-end bearing: 20 -> 30 Hz over 4 s at 12 kHz, impacts at
+/// BPFO's order ringing 3.5 kHz in noise (g), and a 0/5 V tach of one pulse per revolution.
+fn run_up_csv(dir: &Path) -> PathBuf {
+    let fs = 12_000.0;
+    let n = (4.0 * fs) as usize;
+    let turns = |t: f64| 20.0 * t + 1.25 * t * t;
+    let bpfo = FaultFrequencies::at_rpm(&catalog::lookup("6205-2RS JEM").unwrap().geometry, 60.0).bpfo_hz;
+    let noise = Noise::new(9).gaussian(n, 0.1);
+    let mut x = noise.clone();
+    let mut k = 1.0;
+    loop {
+        // Impact k where bpfo * turns(t) = k.
+        let t_k = (-20.0 + (400.0 + 5.0 * k / bpfo).sqrt()) / 2.5;
+        if t_k >= 4.0 {
+            break;
+        }
+        let first = (t_k * fs).ceil() as usize;
+        for (i, v) in x.iter_mut().enumerate().skip(first).take(120) {
+            let dt = i as f64 / fs - t_k;
+            *v += 0.8 * (-dt / 0.004).exp() * (std::f64::consts::TAU * 3500.0 * dt).sin();
+        }
+        k += 1.0;
+    }
+    let path = dir.join("run_up.csv");
+    let mut text = String::from("t_s,accel_g,tach_v\n");
+    for (i, v) in x.iter().enumerate() {
+        let c = turns(i as f64 / fs);
+        let tach = if c - c.floor() < 0.5 { 5.0 } else { 0.0 };
+        text.push_str(&format!("{},{v},{tach}\n", i as f64 / fs));
+    }
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn analyze_a_run_up_in_orders_from_its_tach_column_or_a_speed_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = run_up_csv(dir.path());
+    let csv = csv.to_str().unwrap();
+    let base = ["analyze", csv, "--bearing", "6205-2RS JEM", "--unit", "g", "--sample-rate", "12000"];
+    let with = |extra: &[&str]| {
+        let mut a: Vec<&str> = base.to_vec();
+        a.extend_from_slice(extra);
+        spall(&a)
+    };
+    let o = with(&["--column", "accel_g", "--tach", "tach_v", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["diagnosis"]["verdict"], "outer_race", "{}", v["diagnosis"]["evidence"]);
+    assert_eq!(v["spectrum"]["axis"], "order");
+    let (lo, hi) = (v["shaft_speed"]["min_rpm"].as_f64().unwrap(), v["shaft_speed"]["max_rpm"].as_f64().unwrap());
+    assert!((lo / 1200.0 - 1.0).abs() < 0.03 && (hi / 1800.0 - 1.0).abs() < 0.03, "{lo}-{hi}");
+    // The same from a speed table file, in the text report.
+    let table = dir.path().join("speed.csv");
+    std::fs::write(&table, "t_s,rpm\n0,1200\n4,1800\n").unwrap();
+    let o = with(&["--column", "accel_g", "--speed-table", table.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(text.contains("Verdict: outer_race"), "{text}");
+    assert!(text.contains("spectra in orders"), "{text}");
+    // A tach column that is not a tach is refused, naming --tach.
+    let o = with(&["--column", "accel_g", "--tach", "t_s"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("tach"), "{}", stderr(&o));
+}

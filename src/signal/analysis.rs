@@ -76,8 +76,8 @@ pub enum SpectrumAxis {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct AnalysisOptions {
-    /// Spectrum returned: `envelope` (default) or `fft`. Markers are measured on it; the
-    /// diagnosis always uses the envelope spectrum.
+    /// Spectrum returned: `envelope` (default), `fft`, `order_envelope` or `order`. Markers are
+    /// measured on it; the diagnosis always uses the envelope spectrum (in orders for the order kinds).
     pub kind: SpectrumKind,
     /// Window of the returned spectrum and of the squared envelope: `hann` (default), `flat_top`, `rectangular`.
     pub window: Window,
@@ -86,7 +86,8 @@ pub struct AnalysisOptions {
     /// Upper edge of the envelope band (Hz), at most Nyquist.
     pub band_high_hz: Option<f64>,
     /// Highest frequency of the returned spectrum (Hz); default: the highest marker for
-    /// `envelope` (within the band's width), Nyquist for `fft`.
+    /// `envelope` (within the band's width), Nyquist for `fft`. For `order` and `order_envelope`
+    /// the highest order (default: the highest marker, or up to 200 orders for `order`).
     pub max_hz: Option<f64>,
     /// Harmonics per characteristic frequency, 1..=20 (default 3).
     pub harmonics: u32,
