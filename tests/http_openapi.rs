@@ -10,6 +10,35 @@ fn generated() -> Value {
     serde_json::from_str(&spall::http::openapi_json_text()).unwrap()
 }
 
+/// Every `$ref` string in `value`, with where it sits.
+fn refs<'a>(value: &'a Value, at: String, out: &mut Vec<(String, &'a str)>) {
+    match value {
+        Value::Object(map) => {
+            for (k, v) in map {
+                match (k.as_str(), v) {
+                    ("$ref", Value::String(r)) => out.push((at.clone(), r)),
+                    _ => refs(v, format!("{at}/{k}"), out),
+                }
+            }
+        }
+        Value::Array(items) => items.iter().enumerate().for_each(|(i, v)| refs(v, format!("{at}/{i}"), out)),
+        _ => {}
+    }
+}
+
+#[test]
+fn every_ref_in_the_spec_resolves() {
+    let spec = generated();
+    let mut found = Vec::new();
+    refs(&spec, String::new(), &mut found);
+    assert!(found.len() > 50, "{} refs", found.len());
+    let dangling: Vec<_> = found
+        .iter()
+        .filter(|(_, r)| r.strip_prefix('#').is_none_or(|pointer| spec.pointer(pointer).is_none()))
+        .collect();
+    assert!(dangling.is_empty(), "refs that point nowhere: {dangling:?}");
+}
+
 #[test]
 fn the_committed_spec_equals_the_generated_one() {
     let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.json"))

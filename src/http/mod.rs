@@ -56,7 +56,8 @@ use utoipa_axum::routes;
         (name = "operations", description = "Health, readiness, metrics, this document"),
         (name = "keys", description = "API keys (admin): create, list, revoke"),
     ),
-    components(schemas(Problem, crate::validation::FieldError))
+    // SeriesFormat is referenced by a query parameter, which utoipa does not collect on its own.
+    components(schemas(Problem, crate::validation::FieldError, series::SeriesFormat))
 )]
 struct ApiDoc;
 
