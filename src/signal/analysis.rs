@@ -1102,6 +1102,59 @@ mod tests {
     }
 
     #[test]
+    fn an_ottawa_style_mat_file_with_a_1024_pulse_encoder_is_diagnosed_in_orders() {
+        // The layout of the University of Ottawa variable-speed set (Huang & Baddour 2018): a MAT file
+        // with `Channel_1` (accelerometer) and `Channel_2` (raw encoder pulses, 0/5 V, 1024 per
+        // revolution), 200 kHz, the speed wandering 14 -> 24 Hz. Here 2 s of a run-up with impacts at
+        // BPFO's order, ringing 5 kHz, in noise.
+        use crate::signal::recording::mat::tests::{doubles, mat_file};
+        use crate::signal::recording::{DecodeOptions, Format, Unit, decode};
+        let (fs, seconds, ppr) = (200_000.0, 2.0, 1024u32);
+        let n = (fs * seconds) as usize;
+        let g = cwru_de();
+        let bpfo_order = crate::bearing::FaultFrequencies::at_rpm(&g, 60.0).bpfo_hz;
+        // Shaft angle under a linear 14 -> 24 Hz ramp (rev).
+        let revs = |t: f64| 14.0 * t + 2.5 * t * t;
+        let mut accel = Noise::new(3).gaussian(n, 0.6);
+        let mut k = 1.0;
+        loop {
+            // The time of the k-th impact: revs(t) = k / bpfo_order, solved for t.
+            let target = k / bpfo_order;
+            let t = (-14.0 + (14.0f64 * 14.0 + 10.0 * target).sqrt()) / 5.0;
+            let start = (t * fs).ceil() as usize;
+            if start >= n {
+                break;
+            }
+            for (j, v) in accel[start..n.min(start + 600)].iter_mut().enumerate() {
+                let tau = j as f64 / fs;
+                *v += 8.0
+                    * (-2.0 * std::f64::consts::PI * 5000.0 * 0.03 * tau).exp()
+                    * (2.0 * std::f64::consts::PI * 5000.0 * tau).sin();
+            }
+            k += 1.0;
+        }
+        let encoder: Vec<f64> =
+            (0..n).map(|i| if (revs(i as f64 / fs) * f64::from(ppr)).fract() < 0.5 { 5.0 } else { 0.0 }).collect();
+        let file = mat_file(&[(doubles("Channel_1", &accel), false), (doubles("Channel_2", &encoder), true)]);
+        let mut options = DecodeOptions::new(Unit::G);
+        options.sample_rate_hz = Some(fs);
+        options.variable = Some("Channel_1".into());
+        let recording = decode(&file, Format::Mat, &options).unwrap();
+        options.variable = Some("Channel_2".into());
+        options.unit = Unit::MetrePerSecondSquared;
+        let tach = decode(&file, Format::Mat, &options).unwrap();
+        let mut planner = SpectrumPlanner::new();
+        let speed = SpeedSource::Tach { samples: &tach.samples_m_s2, pulses_per_rev: ppr };
+        let a = analyze_recording_with_speed(&recording, &g, speed, &AnalysisOptions::default(), &mut planner).unwrap();
+        assert_eq!(a.diagnosis.verdict, Verdict::OuterRace, "{:?}", a.diagnosis);
+        // The range is taken over one revolution's worth of edges: the first and last revolutions'
+        // mean speeds, within 2 % of the ends of the ramp.
+        let shaft = &a.shaft_speed;
+        assert!((shaft.min_rpm.unwrap() / (14.0 * 60.0) - 1.0).abs() < 0.02, "{:?}", shaft.min_rpm);
+        assert!((shaft.max_rpm.unwrap() / (24.0 * 60.0) - 1.0).abs() < 0.02, "{:?}", shaft.max_rpm);
+    }
+
+    #[test]
     fn awkward_signals_give_finite_documents() {
         // serde_json writes NaN and infinity as null: only optional fields may be null
         let optional = [

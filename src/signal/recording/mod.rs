@@ -10,7 +10,7 @@
 
 mod csv;
 mod json;
-mod mat;
+pub(crate) mod mat;
 mod units;
 mod wav;
 
