@@ -388,6 +388,17 @@ async fn spall_keys_create_list_and_revoke_beside_a_running_server() {
     };
     assert_eq!(get(&key).await, 200, "the running server accepts a key made beside it");
     assert!(keys(&["revoke", &id]).starts_with(&id));
+    // Each key change leaves an audit line naming the key, never the key itself.
+    let audit = std::process::Command::new(env!("CARGO_BIN_EXE_spall"))
+        .args(["keys", "revoke", &id])
+        .envs(env.iter().map(|(k, v)| (k.to_string(), v.clone())))
+        .env("SPALL_LOG__FORMAT", "json")
+        .output()
+        .unwrap();
+    let line = String::from_utf8_lossy(&audit.stderr).lines().find(|l| l.contains("\"audit\"")).map(str::to_owned);
+    let line: Value = serde_json::from_str(&line.expect("an audit line on stderr")).unwrap();
+    assert_eq!((line["action"].as_str(), line["revoked_key"].as_str()), (Some("key_revoke"), Some(id.as_str())));
+    assert!(!line.to_string().contains(&key[key.len() - 64..]), "{line}");
     assert_eq!(get(&key).await, 401, "and refuses it once revoked");
 
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_spall"))

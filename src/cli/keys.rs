@@ -99,7 +99,11 @@ async fn act(config: Config, command: KeysCommand) -> Result<String, String> {
             Ok(out)
         }
         KeysCommand::Revoke { id } => match revoke_key(store.as_ref(), &id).await.map_err(|e| e.to_string())? {
-            Some(k) => Ok(row(&k)),
+            Some(k) => {
+                tracing::info!(target: "audit", action = "key_revoke", revoked_key = %k.id, tenant = %k.tenant,
+                    "API key revoked (spall keys)");
+                Ok(row(&k))
+            }
             None => Err(format!("no key {id:?} (spall keys list shows them)")),
         },
     }
@@ -114,6 +118,8 @@ pub fn run(args: KeysArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // The audit lines of key changes go where the server's logs go (stderr, in log.format).
+    super::serve::init_logging(&config);
     let runtime = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
         Ok(rt) => rt,
         Err(e) => {

@@ -121,7 +121,8 @@ pub async fn start(config: Config, work: WorkFactory, port: u16) -> Result<AppSt
     start_on(config, store, work, port).await
 }
 
-fn init_logging(config: &Config) {
+/// Logs to stderr in `log.format` at `log.level` (`RUST_LOG` wins), for `serve` and `keys`.
+pub(crate) fn init_logging(config: &Config) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .or_else(|_| tracing_subscriber::EnvFilter::try_new(&config.log.level))
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
