@@ -1,6 +1,6 @@
 //! spall: rolling-bearing vibration with early, evolving local faults (Zheng, Xiang & Luo 2024).
 //!
-//! The pure core (`bearing`, `model`, `solver`, `signal`, `sim`) takes values and returns values;
+//! The pure core (`bearing`, `model`, `solver`, `signal`, `sim`, `plot`) takes values and returns values;
 //! the shell (`jobs`, `store`, `http`, `cli`, `config`) does the I/O around it.
 
 pub mod auth;
@@ -10,6 +10,7 @@ pub mod config;
 pub mod http;
 pub mod jobs;
 pub mod model;
+pub mod plot;
 pub mod signal;
 pub mod sim;
 pub mod solver;

@@ -318,12 +318,18 @@ async fn every_route_has_a_rule_and_the_role_matrix_holds() {
             checked += 1;
         }
     }
-    let rules_in_spec = ROUTE_RULES.iter().filter(|(_, path, _)| !path.starts_with("/docs")).count();
+    // The docs page and the page at / (its script and style) are the routes outside the spec.
+    let outside_spec = |path: &str| path.starts_with("/docs") || ["/", "/page.js", "/page.css"].contains(&path);
+    let rules_in_spec = ROUTE_RULES.iter().filter(|(_, path, _)| !outside_spec(path)).count();
     assert_eq!(checked, rules_in_spec, "every documented operation was checked, and only those");
-    // Every rule names a route that exists (the page of /docs is the one route outside the spec).
+    // Every rule names a route that exists.
     for (method, path, _) in ROUTE_RULES {
         let documented = doc["paths"].get(*path).and_then(|item| item.get(method.as_str().to_lowercase())).is_some();
-        assert!(documented || path.starts_with("/docs"), "{method} {path} has a rule but no route");
+        assert!(documented || outside_spec(path), "{method} {path} has a rule but no route");
+    }
+    // The page holds no data: it is served without a key (and asks for one on its first 401).
+    for path in ["/", "/page.js", "/page.css"] {
+        assert_eq!(call(&server, "GET", path, None, None).await.0, 200, "{path}");
     }
     // A method a route does not have is a 405, with or without a key, never served.
     assert_eq!(call(&server, "POST", "/healthz", None, None).await.0, 405);

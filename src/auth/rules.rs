@@ -21,6 +21,10 @@ pub enum Access {
 /// The rule of every route: method, path template (as axum matches it), access.
 pub const ROUTE_RULES: &[(Method, &str, Access)] = &[
     (Method::GET, "/healthz", Access::Open),
+    // The page holds no data (it asks for a key and sends it with its calls to /v1).
+    (Method::GET, "/", Access::Open),
+    (Method::GET, "/page.js", Access::Open),
+    (Method::GET, "/page.css", Access::Open),
     (Method::GET, "/readyz", Access::Open),
     (Method::GET, "/metrics", Access::Metrics),
     (Method::GET, "/openapi.json", Access::Docs),
@@ -38,6 +42,7 @@ pub const ROUTE_RULES: &[(Method, &str, Access)] = &[
     (Method::GET, "/v1/simulations/{id}/series", Access::Role(Role::Read)),
     (Method::GET, "/v1/simulations/{id}/events", Access::Role(Role::Read)),
     (Method::GET, "/v1/simulations/{id}/spectrum", Access::Role(Role::Read)),
+    (Method::GET, "/v1/simulations/{id}/plot", Access::Role(Role::Read)),
     // An analysis costs CPU like a job: submit, not read.
     (Method::POST, "/v1/analyses", Access::Role(Role::Submit)),
     (Method::GET, "/v1/keys", Access::Role(Role::Admin)),

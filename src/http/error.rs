@@ -321,6 +321,12 @@ impl ApiError {
 /// Retry-After when the store cannot be reached: about a connection timeout.
 const STORE_RETRY_AFTER_S: u64 = 5;
 
+impl From<crate::plot::PlotError> for ApiError {
+    fn from(e: crate::plot::PlotError) -> Self {
+        Self::Internal(e.to_string())
+    }
+}
+
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {

@@ -26,7 +26,7 @@ use axum::extract::DefaultBodyLimit;
 use axum::http::uri::PathAndQuery;
 use axum::http::{HeaderName, HeaderValue, Method, Uri, header};
 use axum::response::{IntoResponse, Response};
-use routes::{analysis, catalog, keys, ops, simulations};
+use routes::{analysis, catalog, keys, ops, page, plots, simulations};
 use std::sync::OnceLock;
 use tower::ServiceExt;
 use tower_http::compression::CompressionLayer;
@@ -56,8 +56,8 @@ use utoipa_axum::routes;
         (name = "operations", description = "Health, readiness, metrics, this document"),
         (name = "keys", description = "API keys (admin): create, list, revoke"),
     ),
-    // SeriesFormat is referenced by a query parameter, which utoipa does not collect on its own.
-    components(schemas(Problem, crate::validation::FieldError, series::SeriesFormat))
+    // SeriesFormat and PlotKind are referenced by query parameters, which utoipa does not collect on its own.
+    components(schemas(Problem, crate::validation::FieldError, series::SeriesFormat, routes::plots::PlotKind))
 )]
 struct ApiDoc;
 
@@ -69,6 +69,7 @@ fn documented_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(simulations::get_series))
         .routes(routes!(simulations::get_events))
         .routes(routes!(analysis::get_spectrum))
+        .routes(routes!(plots::get_plot))
         .routes(routes!(analysis::create_analysis))
         .routes(routes!(catalog::list_bearings))
         .routes(routes!(catalog::get_bearing))
@@ -183,6 +184,7 @@ pub fn app(state: AppState) -> Router {
         .on_response(DefaultOnResponse::new().level(tracing::Level::INFO));
     let service = api
         .merge(Router::from(docs))
+        .merge(page::routes())
         .fallback(middleware::route_not_found)
         .method_not_allowed_fallback(middleware::method_not_allowed)
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), auth::authenticate))

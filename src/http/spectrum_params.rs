@@ -228,7 +228,24 @@ impl SpectrumRequest {
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
-struct Key {
+enum Key {
+    /// A spectrum's JSON document.
+    Spectrum(SpectrumKey),
+    /// A picture: the job and its validated parameters in one canonical string.
+    Picture { job: JobId, what: String },
+}
+
+impl Key {
+    fn job(&self) -> JobId {
+        match self {
+            Key::Spectrum(k) => k.job,
+            Key::Picture { job, .. } => *job,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+struct SpectrumKey {
     job: JobId,
     kind: SpectrumKind,
     channel: usize,
@@ -237,16 +254,16 @@ struct Key {
     harmonics: Option<u32>,
 }
 
-impl Key {
-    fn of(job: JobId, r: &SpectrumRequest) -> Self {
-        Self {
+impl SpectrumKey {
+    fn of(job: JobId, r: &SpectrumRequest) -> Key {
+        Key::Spectrum(Self {
             job,
             kind: r.kind,
             channel: r.channel_index,
             band: r.band_hz.map(|(l, h)| (l.to_bits(), h.to_bits())),
             max_hz: r.max_hz.map(f64::to_bits),
             harmonics: r.harmonics,
-        }
+        })
     }
 }
 
@@ -257,8 +274,8 @@ struct Entries {
     map: HashMap<Key, (u64, Bytes)>,
 }
 
-/// Computed spectra (their serialized documents) per job and parameters, within a count and byte
-/// budget; the least recently used goes first.
+/// Computed spectra (their serialized documents) and pictures per job and parameters, within one
+/// count and byte budget; the least recently used goes first.
 pub struct SpectrumCache {
     capacity: usize,
     max_bytes: usize,
@@ -277,11 +294,25 @@ impl SpectrumCache {
 
     /// The cached document of `job` for `request`, if any.
     pub fn get(&self, job: JobId, request: &SpectrumRequest) -> Option<Bytes> {
+        self.get_key(&SpectrumKey::of(job, request))
+    }
+
+    /// The cached picture of `job` described by `what` (its validated parameters), if any.
+    pub fn get_picture(&self, job: JobId, what: &str) -> Option<Bytes> {
+        self.get_key(&Key::Picture { job, what: what.to_string() })
+    }
+
+    /// Stores a picture of `job`, as [`SpectrumCache::put`] stores documents.
+    pub fn put_picture(&self, job: JobId, what: &str, picture: Bytes) {
+        self.put_key(Key::Picture { job, what: what.to_string() }, picture);
+    }
+
+    fn get_key(&self, key: &Key) -> Option<Bytes> {
         let mut guard = self.lock();
         let e = &mut *guard;
         e.clock += 1;
         let now = e.clock;
-        e.map.get_mut(&Key::of(job, request)).map(|(used, v)| {
+        e.map.get_mut(key).map(|(used, v)| {
             *used = now;
             v.clone()
         })
@@ -290,13 +321,16 @@ impl SpectrumCache {
     /// Stores a document, evicting the least recently used until it fits; one larger than a quarter
     /// of the byte budget is not kept.
     pub fn put(&self, job: JobId, request: &SpectrumRequest, document: Bytes) {
+        self.put_key(SpectrumKey::of(job, request), document);
+    }
+
+    fn put_key(&self, key: Key, document: Bytes) {
         if self.capacity == 0 || document.len() > self.max_bytes / 4 {
             return;
         }
         let mut guard = self.lock();
         let e = &mut *guard;
         e.clock += 1;
-        let key = Key::of(job, request);
         if let Some((_, old)) = e.map.remove(&key) {
             e.bytes -= old.len();
         }
@@ -310,13 +344,13 @@ impl SpectrumCache {
         e.map.insert(key, (e.clock, document));
     }
 
-    /// Forgets every spectrum of `job` (deleted or evicted).
+    /// Forgets every spectrum and picture of `job` (deleted or evicted).
     pub fn forget(&self, job: JobId) {
         let mut guard = self.lock();
         let e = &mut *guard;
         let mut freed = 0;
         e.map.retain(|k, (_, v)| {
-            let keep = k.job != job;
+            let keep = k.job() != job;
             if !keep {
                 freed += v.len();
             }

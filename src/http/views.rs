@@ -24,6 +24,8 @@ pub struct SimulationLinks {
     pub events: String,
     /// Envelope or FFT spectrum with fault markers and a diagnosis.
     pub spectrum: String,
+    /// Pictures (SVG): `?kind=envelope|spectrum|waveform|fault_size`.
+    pub plot: String,
 }
 
 impl SimulationLinks {
@@ -34,6 +36,7 @@ impl SimulationLinks {
             series: format!("{base}/series"),
             events: format!("{base}/events"),
             spectrum: format!("{base}/spectrum"),
+            plot: format!("{base}/plot"),
             self_: base,
         }
     }

@@ -28,19 +28,6 @@ pub struct SimulationJob {
     pub chunk_samples: usize,
 }
 
-/// Limits that refuse nothing: a stored job was checked against the limits when it was accepted, and
-/// a later configuration does not take back what was accepted.
-fn accepted_limits() -> Limits {
-    Limits {
-        max_duration_s: f64::INFINITY,
-        max_settle_s: f64::INFINITY,
-        max_internal_steps: u64::MAX,
-        min_sample_rate_hz: 0.0,
-        max_sample_rate_hz: f64::INFINITY,
-        max_channels: usize::MAX,
-    }
-}
-
 impl Job for SimulationJob {
     const KIND: &'static str = "simulation";
     type Context = WorkFactory;
@@ -50,7 +37,7 @@ impl Job for SimulationJob {
         Box::new(move |ctx: &RunContext| {
             // Normalising again rebuilds the model and its static state: solver work, done here on the
             // blocking pool. It accepted this request once, so a refusal now is a bug.
-            let simulation = normalize(&self.request, &accepted_limits()).map_err(|errors| {
+            let simulation = normalize(&self.request, &Limits::accepted()).map_err(|errors| {
                 tracing::error!(?errors, "a stored simulation request no longer normalises");
                 RunError::Failed(JobFailure::Refused {
                     message: errors.first().map_or_else(String::new, |e| format!("{}: {}", e.pointer, e.message)),

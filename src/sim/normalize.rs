@@ -32,6 +32,21 @@ pub struct Limits {
     pub max_channels: usize,
 }
 
+impl Limits {
+    /// Limits that refuse nothing, for a request read back from the store: it was checked against
+    /// the limits when it was accepted, and a later configuration does not take back what was accepted.
+    pub fn accepted() -> Self {
+        Self {
+            max_duration_s: f64::INFINITY,
+            max_settle_s: f64::INFINITY,
+            max_internal_steps: u64::MAX,
+            min_sample_rate_hz: 0.0,
+            max_sample_rate_hz: f64::INFINITY,
+            max_channels: usize::MAX,
+        }
+    }
+}
+
 impl Default for Limits {
     fn default() -> Self {
         Self {

@@ -105,6 +105,17 @@ fn defect_params(fault: &Fault, config: &RunConfig) -> Result<DefectParams, SimE
     Ok(DefectParams { location, depth_m: fault.depth_m, profile, size, impact })
 }
 
+/// The defect length (mm) the run's size law gives at each time of `output_times_s` (s from the
+/// first output sample), or `None` for a healthy bearing. The law is the one the solver follows,
+/// seeded alike (a staged law's path does not depend on where it is sampled), so this is the
+/// `fault_size_mm` channel at those times without running the solver.
+pub fn fault_size_mm(config: &RunConfig, output_times_s: &[f64]) -> Result<Option<Vec<f64>>, SimError> {
+    let Some(fault) = &config.fault else { return Ok(None) };
+    let mut law = defect_params(fault, config)?.size;
+    let settle_s = config.output.settle_s;
+    Ok(Some(output_times_s.iter().map(|&t| law.sample(settle_s + t).size_m * 1e3).collect()))
+}
+
 /// The solver scheme of a run configuration.
 pub fn scheme(config: &RunConfig) -> Scheme {
     match config.integrator {

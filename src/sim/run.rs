@@ -281,18 +281,24 @@ mod tests {
     use super::*;
     use crate::sim::{Limits, normalize, parse_json};
 
+    /// The whole first channel of a run.
+    fn first_channel(sim: &crate::sim::Simulation) -> Vec<f64> {
+        let mut values = Vec::new();
+        run(sim, 100, &AtomicBool::new(false), &mut |_| {}, &mut |chunk| {
+            values.extend(chunk.samples[0].iter().map(|&v| f64::from(v)));
+            Flow::Continue
+        })
+        .unwrap();
+        values
+    }
+
     #[test]
     fn the_fault_size_channel_is_the_size_at_each_output_samples_own_time() {
         // 0.3 -> 0.5 mm linearly over the 20 ms signal, after 10 ms of settling.
         let body = br#"{"fault": {"size": {"law": "linear", "from_mm": 0.3, "to_mm": 0.5}},
             "output": {"duration_s": 0.02, "settle_s": 0.01, "channels": ["fault_size_mm", "accel_y"]}}"#;
         let sim = normalize(&parse_json(body).unwrap(), &Limits::default()).unwrap();
-        let mut sizes = Vec::new();
-        run(&sim, 100, &AtomicBool::new(false), &mut |_| {}, &mut |chunk| {
-            sizes.extend(chunk.samples[0].iter().map(|&v| f64::from(v)));
-            Flow::Continue
-        })
-        .unwrap();
+        let sizes = first_channel(&sim);
         let fs = sim.config.output.sample_rate_hz;
         assert_eq!(sizes.len() as u64, sim.config.timing.output_samples);
         for (j, size) in sizes.iter().enumerate() {
@@ -300,5 +306,26 @@ mod tests {
             // One sample off would be 0.39 um off: f32 keeps 0.06 nm here.
             assert!((size - expected).abs() < 1e-6, "sample {j}: {size} mm, expected {expected} mm");
         }
+    }
+
+    #[test]
+    fn the_size_law_replayed_without_the_solver_is_the_fault_size_channel() {
+        // A staged (random, seeded) law: replayed on a coarser grid it still lands on the channel.
+        let body = br#"{"fault": {"size": {"law": "staged", "stages_mm": [0.1, 0.2, 0.4]}}, "seed": 11,
+            "output": {"duration_s": 0.02, "settle_s": 0.005, "channels": ["fault_size_mm"]}}"#;
+        let sim = normalize(&parse_json(body).unwrap(), &Limits::default()).unwrap();
+        let sizes = first_channel(&sim);
+        let fs = sim.config.output.sample_rate_hz;
+        let every = 37;
+        let times: Vec<f64> = (0..sizes.len()).step_by(every).map(|j| j as f64 / fs).collect();
+        let replayed = crate::sim::prepare::fault_size_mm(&sim.config, &times).unwrap().unwrap();
+        assert!(replayed.last() > replayed.first(), "the defect grows: {replayed:?}");
+        for (k, size) in replayed.iter().enumerate() {
+            let recorded = sizes[k * every];
+            assert!((size - recorded).abs() < 1e-6 * size.max(1.0), "sample {}: {size} vs {recorded}", k * every);
+        }
+        let healthy =
+            normalize(&parse_json(br#"{"fault": {"location": "none"}}"#).unwrap(), &Limits::default()).unwrap();
+        assert_eq!(crate::sim::prepare::fault_size_mm(&healthy.config, &times).unwrap(), None);
     }
 }

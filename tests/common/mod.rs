@@ -3,6 +3,7 @@
 
 pub mod binary;
 pub mod stores;
+pub mod svg;
 
 use futures_util::StreamExt;
 use spall::config::{Config, StoreBackend};

@@ -5,10 +5,11 @@ use crate::bearing::{BearingSpec, Geometry};
 use crate::http::error::ApiError;
 use crate::http::extract::{Params, RawBody, is_json, parse_job_id, parse_json_body, parse_query};
 use crate::http::problem::Problem;
-use crate::http::spectrum_params::{BandOrigin, SpectrumParams, validate};
+use crate::http::spectrum_params::{BandOrigin, SpectrumParams, SpectrumRequest, validate};
 use crate::http::state::AppState;
 use crate::http::views::SimulationSpectrum;
 use crate::model::SpeedSchedule;
+use crate::plot;
 use crate::signal::analysis::MAX_ANALYSIS_SAMPLES;
 use crate::signal::recording::{Column, DecodeOptions, Format, Unit, decode, from_samples};
 use crate::signal::{
@@ -16,12 +17,12 @@ use crate::signal::{
     analyze_recording_with_speed,
 };
 use crate::sim::SimulationRequest;
-use crate::store::{JobStatus, read_channel};
+use crate::store::{JobRecord, JobStatus, read_channel};
 use crate::validation::{FieldError, FieldErrors};
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{Path, State};
-use axum::http::{HeaderValue, Uri, header};
+use axum::http::{HeaderMap, HeaderValue, Uri, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use utoipa::{IntoParams, ToSchema};
@@ -100,15 +101,29 @@ pub async fn get_spectrum(
     let id = parse_job_id(&id)?;
     let record = crate::http::auth::visible_job(&app, &principal, id).await?;
     let request = validate(&params, &record)?;
+    if let Some(document) = app.spectra().get(id, &request) {
+        return Ok(json_document(document));
+    }
+    let body = simulation_spectrum(&app, &record, &request).await?;
+    let bytes = Bytes::from(serde_json::to_vec(&body).map_err(|e| ApiError::Internal(e.to_string()))?);
+    app.spectra().put(id, &request, bytes.clone());
+    Ok(json_document(bytes))
+}
+
+/// The analysis of a finished simulation for validated spectrum parameters (not cached here: the
+/// JSON document and each picture of it are cached by their callers).
+pub async fn simulation_spectrum(
+    app: &AppState,
+    record: &JobRecord,
+    request: &SpectrumRequest,
+) -> Result<SimulationSpectrum, ApiError> {
+    let id = record.id;
     if record.status != JobStatus::Succeeded {
         return Err(ApiError::JobConflict {
             id,
             status: record.status,
             why: "a spectrum needs a simulation that succeeded".into(),
         });
-    }
-    if let Some(document) = app.spectra().get(id, &request) {
-        return Ok(json_document(document));
     }
     let (geometry, rpm) = bearing_and_speed(&record.request)?;
     let plan_band = serde_json::from_value::<[f64; 2]>(record.run["envelope_band_hz"].clone()).ok();
@@ -149,11 +164,7 @@ pub async fn get_spectrum(
         }),
         BandOrigin::Query => {}
     }
-    let body =
-        SimulationSpectrum { simulation_id: id, channel: request.channel.clone(), band_origin: origin, analysis };
-    let bytes = Bytes::from(serde_json::to_vec(&body).map_err(|e| ApiError::Internal(e.to_string()))?);
-    app.spectra().put(id, &request, bytes.clone());
-    Ok(json_document(bytes))
+    Ok(SimulationSpectrum { simulation_id: id, channel: request.channel.clone(), band_origin: origin, analysis })
 }
 
 /// A recording sent as JSON: the samples and what they are.
@@ -274,6 +285,12 @@ pub struct UploadParams {
     pub tach: Option<String>,
     /// Rising edges of the tach per revolution, 1..=65536 (default 1; an encoder has e.g. 1024).
     pub tach_pulses_per_rev: Option<u32>,
+    /// With `Accept: image/svg+xml`: width of the picture (px), 320..=4000; default 800.
+    #[param(minimum = 320, maximum = 4000)]
+    pub width: Option<u32>,
+    /// With `Accept: image/svg+xml`: height of the picture (px), 200..=3000; default 400.
+    #[param(minimum = 200, maximum = 3000)]
+    pub height: Option<u32>,
 }
 
 impl crate::http::extract::QueryParams for UploadParams {
@@ -281,6 +298,7 @@ impl crate::http::extract::QueryParams for UploadParams {
         match name {
             "harmonics" => Some("an integer in 1..=20".into()),
             "tach_pulses_per_rev" => Some("an integer in 1..=65536".into()),
+            "width" | "height" => crate::http::routes::plots::PlotParams::expects(name),
             _ => None,
         }
     }
@@ -330,8 +348,35 @@ fn too_many_samples(samples: usize, limit: usize, pointer: &str) -> ApiError {
 /// A decoded-and-analysed recording, or the signal error and where it points.
 type Outcome = Result<Analysis, (SignalError, Option<String>)>;
 
-async fn analyse_json(app: &AppState, body: &[u8]) -> Result<Analysis, ApiError> {
+/// What a picture of an analysed recording says it is, and its size.
+struct PictureOf {
+    bearing: String,
+    size: plot::Size,
+}
+
+impl PictureOf {
+    fn caption(&self, analysis: &Analysis) -> plot::Caption {
+        let source = analysis.recording.as_ref().map_or_else(String::new, |r| format!(" ({})", r.source));
+        let speed = &analysis.shaft_speed;
+        let speed = if analysis.fault_frequency_ranges.is_some() {
+            format!("{:.0} rpm mean", speed.used_rpm)
+        } else {
+            format!("{:.0} rpm", speed.used_rpm)
+        };
+        plot::Caption {
+            title: format!("{} at {speed}: measured recording{source}", self.bearing),
+            subtitle: None,
+            band_origin: None,
+        }
+    }
+}
+
+async fn analyse_json(app: &AppState, body: &[u8]) -> Result<(Analysis, PictureOf), ApiError> {
     let request: AnalysisRequest = parse_json_body(body)?;
+    let picture = PictureOf {
+        bearing: request.bearing.designation.clone().unwrap_or_else(|| "custom bearing".into()),
+        size: plot::Size::default(),
+    };
     let max_samples = app.config().limits.max_upload_samples;
     if request.samples.len() > max_samples {
         return Err(too_many_samples(request.samples.len(), max_samples, "/samples"));
@@ -397,12 +442,25 @@ async fn analyse_json(app: &AppState, body: &[u8]) -> Result<Analysis, ApiError>
             })
         })
         .await?;
-    outcome.map_err(|(e, pointer)| ApiError::from_signal(&e, pointer))
+    Ok((outcome.map_err(|(e, pointer)| ApiError::from_signal(&e, pointer))?, picture))
 }
 
-async fn analyse_upload(app: &AppState, format: Format, query: &str, body: Bytes) -> Result<Analysis, ApiError> {
+async fn analyse_upload(
+    app: &AppState,
+    format: Format,
+    query: &str,
+    body: Bytes,
+) -> Result<(Analysis, PictureOf), ApiError> {
     let params: UploadParams = parse_query(query)?;
     let mut errors = FieldErrors::new();
+    let size = match crate::http::routes::plots::picture_size(params.width, params.height) {
+        Ok(size) => size,
+        Err(refused) => {
+            refused.into_iter().for_each(|e| errors.push(e.pointer, e.message));
+            plot::Size::default()
+        }
+    };
+    let picture = PictureOf { bearing: params.bearing.clone().unwrap_or_default(), size };
     let mut required = |name: &str, given: bool| {
         if !given {
             errors.push(format!("/{name}"), format!("required with a {} upload", format.name()));
@@ -473,12 +531,26 @@ async fn analyse_upload(app: &AppState, format: Format, query: &str, body: Bytes
             analyze_recording_with_speed(&recording, &bearing.geometry, speed, &options, planner).map_err(with_pointer)
         })
         .await?;
-    outcome.map_err(|(e, pointer)| match e {
+    let analysis = outcome.map_err(|(e, pointer)| match e {
         SignalError::TooManySamples { samples, limit, .. } => {
             too_many_samples(usize::try_from(samples).unwrap_or(usize::MAX), limit, "")
         }
         e => ApiError::from_signal(&e, pointer),
-    })
+    })?;
+    Ok((analysis, picture))
+}
+
+/// True when the client asks for a picture: `Accept` names `image/svg+xml` before (or without) JSON.
+fn wants_svg(headers: &HeaderMap) -> bool {
+    let Some(accept) = headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()) else { return false };
+    for media in accept.split(',') {
+        match media.split(';').next().unwrap_or("").trim().to_ascii_lowercase().as_str() {
+            "image/svg+xml" | "image/*" => return true,
+            "application/json" | "application/*" => return false,
+            _ => {}
+        }
+    }
+    false
 }
 
 /// The recording format of a raw upload's media type.
@@ -509,7 +581,10 @@ fn upload_format(media_type: &str) -> Option<Format> {
     ),
     responses(
         (status = 200, description = "The analysis: recording provenance and unit conversion, indicators (with the \
-            ISO 10816-3 zone), the spectrum, fault markers, strongest lines and the diagnosis (`diagnosis.verdict`)", body = Analysis),
+            ISO 10816-3 zone), the spectrum, fault markers, strongest lines and the diagnosis (`diagnosis.verdict`). \
+            With `Accept: image/svg+xml` the same analysis as a picture: the spectrum of `kind` with its fault markers, \
+            the envelope band and the verdict (sized by `width` and `height` on raw uploads)",
+            content((Analysis = "application/json"), (String = "image/svg+xml"))),
         (status = 400, description = "Malformed JSON, or a query parameter that is unknown, repeated or given with a JSON body", body = Problem, content_type = "application/problem+json"),
         (status = 408, description = "The body did not arrive whole within server.body_read_timeout_s", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body (or its declared Content-Length) larger than server.body_limit_bytes", body = Problem, content_type = "application/problem+json"),
@@ -518,10 +593,15 @@ fn upload_format(media_type: &str) -> Option<Format> {
             column, sample rate), a file that cannot be decoded, too many samples, or a signal that cannot be analysed", body = Problem, content_type = "application/problem+json"),
     )
 )]
-pub async fn create_analysis(State(app): State<AppState>, uri: Uri, body: RawBody) -> Result<Json<Analysis>, ApiError> {
+pub async fn create_analysis(
+    State(app): State<AppState>,
+    uri: Uri,
+    headers: HeaderMap,
+    body: RawBody,
+) -> Result<Response, ApiError> {
     let query = uri.query().unwrap_or("");
     let media = body.media_type.as_deref().unwrap_or("");
-    let analysis = if is_json(media) {
+    let (analysis, picture) = if is_json(media) {
         if let Some((name, _)) = form_urlencoded::parse(query.as_bytes()).next() {
             return Err(ApiError::InvalidParameter(FieldError {
                 pointer: format!("/{name}"),
@@ -539,5 +619,9 @@ pub async fn create_analysis(State(app): State<AppState>, uri: Uri, body: RawBod
             expected: ANALYSIS_MEDIA_TYPES,
         });
     };
-    Ok(Json(analysis))
+    if wants_svg(&headers) {
+        let svg = plot::spectrum_svg(&analysis, &picture.caption(&analysis), picture.size)?;
+        return Ok(crate::http::routes::plots::svg_response(Bytes::from(svg)));
+    }
+    Ok(Json(analysis).into_response())
 }

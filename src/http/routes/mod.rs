@@ -4,4 +4,6 @@ pub mod analysis;
 pub mod catalog;
 pub mod keys;
 pub mod ops;
+pub mod page;
+pub mod plots;
 pub mod simulations;
