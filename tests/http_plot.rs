@@ -114,6 +114,21 @@ async fn an_envelope_plot_marks_bpfo_where_kinematics_puts_it_and_states_band_an
     let top = s.x_axis().value(s.signal().points.iter().map(|p| p.0).fold(f64::MIN, f64::max));
     let nyquist = f(&status["request"]["output"]["sample_rate_hz"]) / 2.0;
     assert!((top / nyquist - 1.0).abs() < 0.02, "the spectrum reaches Nyquist: {top} vs {nyquist}");
+    // Its markers too stand at their frequencies: the diagnosis (of the envelope) counted 1xBPFO, so
+    // a red line stands at BPFO (its label, a few pixels from the axis at this scale, does not fit).
+    let hz_per_px = s.x_axis().value_per_px.abs();
+    let red_at_bpfo = s
+        .vertical_lines()
+        .iter()
+        .any(|(x, l)| l.stroke == RED && (s.x_axis().value(*x) - bpfo).abs() < 2.0 * hz_per_px);
+    assert!(red_at_bpfo, "a red marker line at BPFO = {bpfo} Hz");
+    // Zoomed in with max_hz, the label fits and stands over it.
+    let (code, _, body) = svg(&server, &format!("/v1/simulations/{id}/plot?kind=spectrum&max_hz=1000")).await;
+    assert_eq!(code, 200, "{body}");
+    let z = Picture::parse(&body);
+    let label = z.text("1xBPFO");
+    assert!((at(&z, label) - bpfo).abs() < 2.0 * z.x_axis().value_per_px.abs(), "{}", at(&z, label));
+    assert_eq!(label.fill, RED);
     server.shutdown().await;
 }
 
