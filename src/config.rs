@@ -193,6 +193,10 @@ pub struct LimitsConfig {
     pub max_channels: usize,
     /// Most samples in an uploaded recording.
     pub max_upload_samples: usize,
+    /// Most records (simulations) in one campaign.
+    pub max_campaign_records: u32,
+    /// Most internal steps of all of one campaign's records together.
+    pub max_campaign_steps: u64,
 }
 
 /// Why the configuration could not be loaded.
@@ -204,6 +208,15 @@ pub enum ConfigError {
 }
 
 impl LimitsConfig {
+    /// The limits in the form a campaign's planning takes.
+    pub fn campaign_limits(&self) -> crate::campaign::CampaignLimits {
+        crate::campaign::CampaignLimits {
+            max_records: self.max_campaign_records,
+            max_total_steps: self.max_campaign_steps,
+            simulation: self.simulation_limits(),
+        }
+    }
+
     /// The limits in the form the simulation's validation takes.
     pub fn simulation_limits(&self) -> crate::sim::Limits {
         crate::sim::Limits {

@@ -5,6 +5,7 @@
 
 pub mod auth;
 pub mod bearing;
+pub mod campaign;
 pub mod cli;
 pub mod config;
 pub mod http;

@@ -41,6 +41,6 @@ async fn every_request_body_example_in_the_spec_is_accepted() {
         }
     }
     posted.sort();
-    assert_eq!(posted, ["/v1/analyses", "/v1/keys", "/v1/simulations"]);
+    assert_eq!(posted, ["/v1/analyses", "/v1/campaigns", "/v1/keys", "/v1/simulations"]);
     server.shutdown().await;
 }

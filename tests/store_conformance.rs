@@ -11,9 +11,10 @@ mod common;
 
 use common::stores::{Backend, TestStore, fresh};
 use spall::store::{
-    Admit, AttemptEnd, Beat, CancelOutcome, ChunkRead, Finish, IdempotencyTag, Inserted, Instance, JobFailure, JobId,
-    JobPayload, JobRecord, JobStatus, KeyRecord, Lease, ListQuery, NewJobRow, ProgressUpdate, QuotaOverrides,
-    Retention, Role, SeriesEnd, SeriesPlan, SolverTotals, Store, StoreError, StoredChunk,
+    Admit, AttemptEnd, Beat, CampaignCancel, CampaignLink, CampaignQuery, CampaignRecord, CampaignTally, CancelOutcome,
+    ChunkRead, Finish, IdempotencyTag, Inserted, Instance, JobFailure, JobId, JobPayload, JobRecord, JobStatus,
+    KeyRecord, Lease, ListQuery, NewJobRow, ProgressUpdate, QuotaOverrides, Retention, Role, SeriesEnd, SeriesPlan,
+    SolverTotals, Store, StoreError, StoredChunk,
 };
 use std::sync::Arc;
 use std::time::Duration;
@@ -35,6 +36,9 @@ per_backend!(
     claims_take_turns_across_tenants_and_keep_running_caps,
     listings_and_tombstones_keep_their_tenant,
     keys_are_stored_as_hashes_listed_and_revoked,
+    a_campaign_and_its_records_are_committed_together_and_tallied,
+    campaign_records_pass_the_queue_bound_and_retention,
+    a_campaign_is_cancelled_then_deleted_with_its_records,
 );
 
 /// No running cap (the quota tests set their own).
@@ -592,5 +596,140 @@ async fn keys_are_stored_as_hashes_listed_and_revoked(t: TestStore) -> TestStore
     assert_eq!(s.revoke_key("k1").await.unwrap().unwrap().revoked_at, Some(at));
     assert_eq!(s.revoke_key("nope").await.unwrap(), None);
     assert_eq!(s.key("k2").await.unwrap().unwrap().revoked_at, None);
+    t
+}
+
+fn campaign(tenant: &str, records: u32) -> CampaignRecord {
+    CampaignRecord {
+        id: uuid::Uuid::now_v7(),
+        tenant: tenant.into(),
+        kind: "sweep".into(),
+        created_at: spall::store::JobRecord::queued("simulation", plan(1)).created_at,
+        records,
+        cancel_requested: false,
+        document: serde_json::json!({"axes": ["/operating/shaft_speed_rpm"], "records": [{"values": [1200.5], "seed": 9007199254740991u64}]}),
+    }
+}
+
+/// The campaign's records as rows: record `i` has index `i`.
+fn campaign_rows(c: &CampaignRecord) -> Vec<NewJobRow> {
+    (0..c.records)
+        .map(|index| {
+            let mut r = JobRecord { tenant: c.tenant.clone(), ..record("simulation") };
+            r.campaign = Some(CampaignLink { id: c.id, index });
+            row_of(r)
+        })
+        .collect()
+}
+
+async fn a_campaign_and_its_records_are_committed_together_and_tallied(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let c = campaign("acme", 5);
+    let rows = campaign_rows(&c);
+    let ids: Vec<JobId> = rows.iter().map(|r| r.record.id).collect();
+    s.insert_campaign(&c, rows).await.unwrap();
+    let (stored, tally) = s.campaign(c.id).await.unwrap();
+    assert_eq!(stored, c, "the campaign round-trips exactly (its document's numbers included)");
+    assert_eq!(tally, CampaignTally { queued: 5, ..CampaignTally::default() });
+    // Its records are jobs like any, each linked to it.
+    let first = s.get(ids[0]).await.unwrap();
+    assert_eq!(first.campaign, Some(CampaignLink { id: c.id, index: 0 }));
+    assert_eq!(first.tenant, "acme");
+    let me = instance(s, "w").await;
+    let lease = s.claim(me.id, &["simulation"]).await.unwrap().unwrap().lease;
+    s.write(&lease, &[chunk(0, 10, 1.0)], Some(ProgressUpdate { fraction: 0.5, eta_s: Some(1.0) })).await.unwrap();
+    let (_, tally) = s.campaign(c.id).await.unwrap();
+    assert_eq!((tally.queued, tally.running), (4, 1));
+    assert!((tally.progress_sum - 0.5).abs() < 1e-12, "{tally:?}");
+    assert!(tally.first_started_at.is_some());
+    s.finish(&lease, finish_ok(10)).await.unwrap();
+    let (_, tally) = s.campaign(c.id).await.unwrap();
+    assert_eq!((tally.queued, tally.running, tally.succeeded), (4, 0, 1));
+    assert!((tally.progress_sum - 1.0).abs() < 1e-12);
+    // Records come back in index order, paged.
+    let page = s.campaign_records(c.id, 1, 3).await.unwrap();
+    assert_eq!(page.iter().map(|r| r.id).collect::<Vec<_>>(), ids[1..4].to_vec());
+    assert_eq!(s.campaign_records(c.id, 0, 100).await.unwrap().len(), 5);
+    // A duplicate record id refuses the whole campaign: nothing of it is stored.
+    let other = campaign("acme", 2);
+    let mut rows = campaign_rows(&other);
+    rows[1].record.id = ids[2];
+    assert!(matches!(s.insert_campaign(&other, rows).await, Err(StoreError::Duplicate(_))));
+    assert_eq!(s.campaign(other.id).await.unwrap_err(), StoreError::NoCampaign(other.id));
+    // Listings: newest first, per tenant, paged.
+    tokio::time::sleep(Duration::from_millis(2)).await;
+    let newer = campaign("acme", 1);
+    s.insert_campaign(&newer, campaign_rows(&newer)).await.unwrap();
+    let theirs = campaign("globex", 1);
+    s.insert_campaign(&theirs, campaign_rows(&theirs)).await.unwrap();
+    let page = s.list_campaigns(&CampaignQuery { limit: 1, cursor: None, tenant: Some("acme".into()) }).await.unwrap();
+    assert_eq!(page.campaigns.iter().map(|(c, _)| c.id).collect::<Vec<_>>(), vec![newer.id]);
+    assert_eq!(page.campaigns[0].1.queued, 1);
+    let rest = s
+        .list_campaigns(&CampaignQuery { limit: 10, cursor: page.next_cursor, tenant: Some("acme".into()) })
+        .await
+        .unwrap();
+    assert_eq!(rest.campaigns.iter().map(|(c, _)| c.id).collect::<Vec<_>>(), vec![c.id]);
+    assert_eq!(rest.next_cursor, None);
+    let all = s.list_campaigns(&CampaignQuery { limit: 10, cursor: None, tenant: None }).await.unwrap();
+    assert_eq!(all.campaigns.len(), 3);
+    t
+}
+
+async fn campaign_records_pass_the_queue_bound_and_retention(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let c = campaign("default", 3);
+    s.insert_campaign(&c, campaign_rows(&c)).await.unwrap();
+    // Three campaign records wait, yet a queue of capacity 1 still takes a job: they are not counted.
+    let job = record("simulation");
+    assert_eq!(
+        s.insert(row_of(job.clone()), Admit { queue_capacity: 1, tenant_max_queued: 1 }).await.unwrap(),
+        Inserted::New
+    );
+    assert_eq!(s.queued_count().await.unwrap(), 4, "the queue depth shows them all");
+    // Finished campaign records are neither counted nor deleted by retention.
+    let me = instance(s, "w").await;
+    for _ in 0..4 {
+        let lease = s.claim(me.id, &["simulation"]).await.unwrap().unwrap().lease;
+        s.write(&lease, &[chunk(0, 100, 1.0)], None).await.unwrap();
+        s.finish(&lease, finish_ok(100)).await.unwrap();
+    }
+    let nothing_kept = Retention { max_jobs: 0, max_bytes: 0, max_age: None, batch: 10 };
+    assert_eq!(s.expire(&nothing_kept).await.unwrap(), 1, "only the job outside the campaign goes");
+    assert_eq!(s.get(job.id).await.unwrap_err(), StoreError::Gone(job.id));
+    let (_, tally) = s.campaign(c.id).await.unwrap();
+    assert_eq!(tally.succeeded, 3);
+    t
+}
+
+async fn a_campaign_is_cancelled_then_deleted_with_its_records(t: TestStore) -> TestStore {
+    let s = &*t.store;
+    let c = campaign("default", 3);
+    let rows = campaign_rows(&c);
+    let ids: Vec<JobId> = rows.iter().map(|r| r.record.id).collect();
+    s.insert_campaign(&c, rows).await.unwrap();
+    let me = instance(s, "w").await;
+    let lease = s.claim(me.id, &["simulation"]).await.unwrap().unwrap().lease;
+    let mut notices = s.hub().cancels();
+    assert_eq!(s.cancel_campaign(c.id).await.unwrap(), CampaignCancel::Stopping { cancelled: 2, stopping: 1 });
+    assert_eq!(notices.recv().await.unwrap(), lease.job, "the running record's owner hears it at once");
+    assert_eq!(s.cancel_requests(me.id).await.unwrap(), vec![lease.job]);
+    let (stored, tally) = s.campaign(c.id).await.unwrap();
+    assert!(stored.cancel_requested);
+    assert_eq!((tally.running, tally.cancelled), (1, 2));
+    // Asked again while the running record stops: nothing new to cancel.
+    assert_eq!(s.cancel_campaign(c.id).await.unwrap(), CampaignCancel::Stopping { cancelled: 0, stopping: 0 });
+    let end = Finish { status: JobStatus::Cancelled, end: SeriesEnd::Cancelled { samples: 0 }, ..finish_ok(0) };
+    s.finish(&lease, Finish { summary: None, ..end }).await.unwrap();
+    assert_eq!(s.cancel_campaign(c.id).await.unwrap(), CampaignCancel::Deleted);
+    assert_eq!(s.campaign(c.id).await.unwrap_err(), StoreError::CampaignGone(c.id));
+    assert_eq!(s.deleted_tenant(c.id).await.unwrap().as_deref(), Some("default"));
+    for id in ids {
+        assert_eq!(s.get(id).await.unwrap_err(), StoreError::Gone(id));
+    }
+    assert_eq!(s.cancel_campaign(c.id).await.unwrap_err(), StoreError::CampaignGone(c.id));
+    assert!(s.campaign_records(c.id, 0, 10).await.is_err());
+    let never = uuid::Uuid::now_v7();
+    assert_eq!(s.campaign(never).await.unwrap_err(), StoreError::NoCampaign(never));
     t
 }

@@ -57,6 +57,12 @@ pub enum ApiError {
     /// The job was deleted or evicted.
     #[error("simulation {0} was deleted or evicted")]
     JobGone(JobId),
+    /// No such campaign.
+    #[error("no campaign {0}")]
+    CampaignNotFound(crate::store::CampaignId),
+    /// The campaign was deleted.
+    #[error("campaign {0} was deleted")]
+    CampaignGone(crate::store::CampaignId),
     /// No such bearing in the catalog.
     #[error("unknown bearing designation {0:?}")]
     BearingNotFound(String),
@@ -182,13 +188,15 @@ impl ApiError {
             Self::UnsupportedMediaType { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             Self::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             Self::BodyReadTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
-            Self::JobNotFound(_) | Self::BearingNotFound(_) | Self::RouteNotFound(_) | Self::KeyNotFound(_) => {
-                StatusCode::NOT_FOUND
-            }
+            Self::JobNotFound(_)
+            | Self::CampaignNotFound(_)
+            | Self::BearingNotFound(_)
+            | Self::RouteNotFound(_)
+            | Self::KeyNotFound(_) => StatusCode::NOT_FOUND,
             Self::Unauthorized(_) => StatusCode::UNAUTHORIZED,
             Self::Forbidden { .. } => StatusCode::FORBIDDEN,
             Self::RateLimited { .. } | Self::TenantQuotaFull { .. } => StatusCode::TOO_MANY_REQUESTS,
-            Self::JobGone(_) => StatusCode::GONE,
+            Self::JobGone(_) | Self::CampaignGone(_) => StatusCode::GONE,
             Self::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
             Self::JobConflict { .. } => StatusCode::CONFLICT,
             Self::QueueFull { .. } => StatusCode::TOO_MANY_REQUESTS,
@@ -244,6 +252,8 @@ impl ApiError {
             },
             Self::JobNotFound(_) => Problem::new("not-found", "No such simulation", status, detail),
             Self::JobGone(_) => Problem::new("gone", "The simulation is gone", status, detail),
+            Self::CampaignNotFound(_) => Problem::new("not-found", "No such campaign", status, detail),
+            Self::CampaignGone(_) => Problem::new("gone", "The campaign is gone", status, detail),
             Self::BearingNotFound(_) => Problem {
                 errors: vec![FieldError {
                     pointer: "/designation".into(),
@@ -332,6 +342,8 @@ impl From<StoreError> for ApiError {
         match e {
             StoreError::NotFound(id) => Self::JobNotFound(id),
             StoreError::Gone(id) => Self::JobGone(id),
+            StoreError::NoCampaign(id) => Self::CampaignNotFound(id),
+            StoreError::CampaignGone(id) => Self::CampaignGone(id),
             StoreError::Duplicate(id) => Self::Internal(format!("duplicate job id {id}")),
             StoreError::Unavailable(reason) => Self::StoreUnavailable { reason, retry_after_s: STORE_RETRY_AFTER_S },
             e @ (StoreError::Fenced { .. } | StoreError::Corrupt(_)) => Self::Internal(e.to_string()),

@@ -174,6 +174,38 @@ pub fn parse_query<T: QueryParams>(query: &str) -> Result<T, ApiError> {
 }
 
 /// Parses a job id from the path; anything but a UUID is a 400 with pointer `/id`.
+/// Default page size of a listing.
+pub const DEFAULT_PAGE: usize = 20;
+/// Largest page size of a listing.
+pub const MAX_PAGE: usize = 100;
+
+/// A listing's page size (`limit`, default [`DEFAULT_PAGE`]) and cursor (the `next_cursor` of a
+/// previous page), checked; the refusals point at `/limit` and `/cursor`.
+pub fn page(limit: Option<usize>, cursor: Option<&str>) -> Result<(usize, Option<uuid::Uuid>), ApiError> {
+    let limit = limit.unwrap_or(DEFAULT_PAGE);
+    if !(1..=MAX_PAGE).contains(&limit) {
+        return Err(ApiError::Validation(vec![FieldError {
+            pointer: "/limit".into(),
+            message: format!("limit must be an integer in 1..={MAX_PAGE}; got {limit}"),
+        }]));
+    }
+    let cursor = match cursor {
+        None => None,
+        Some(text) => Some(uuid::Uuid::parse_str(text).map_err(|_| {
+            ApiError::Validation(vec![FieldError {
+                pointer: "/cursor".into(),
+                message: format!("{text:?} is not a cursor: pass the next_cursor of a previous page"),
+            }])
+        })?),
+    };
+    Ok((limit, cursor))
+}
+
+/// What a listing's `limit` parameter accepts, for [`QueryParams::expects`].
+pub fn page_expects(name: &str) -> Option<String> {
+    (name == "limit").then(|| format!("an integer in 1..={MAX_PAGE}"))
+}
+
 pub fn parse_job_id(text: &str) -> Result<JobId, ApiError> {
     JobId::parse_str(text).map_err(|_| {
         ApiError::InvalidParameter(FieldError {

@@ -26,7 +26,7 @@ use axum::extract::DefaultBodyLimit;
 use axum::http::uri::PathAndQuery;
 use axum::http::{HeaderName, HeaderValue, Method, Uri, header};
 use axum::response::{IntoResponse, Response};
-use routes::{analysis, catalog, keys, ops, page, plots, simulations};
+use routes::{analysis, campaigns, catalog, keys, ops, page, plots, simulations};
 use std::sync::OnceLock;
 use tower::ServiceExt;
 use tower_http::compression::CompressionLayer;
@@ -52,12 +52,14 @@ use utoipa_axum::routes;
     tags(
         (name = "simulations", description = "Queue simulations, follow and fetch their signals"),
         (name = "analysis", description = "Spectra, fault markers and diagnosis"),
+        (name = "campaigns", description = "Sweeps and run-to-failure lives: many simulations served as a labelled dataset"),
         (name = "bearings", description = "The bearing catalog and kinematic fault frequencies"),
         (name = "operations", description = "Health, readiness, metrics, this document"),
         (name = "keys", description = "API keys (admin): create, list, revoke"),
     ),
     // SeriesFormat and PlotKind are referenced by query parameters, which utoipa does not collect on its own.
-    components(schemas(Problem, crate::validation::FieldError, series::SeriesFormat, routes::plots::PlotKind))
+    components(schemas(Problem, crate::validation::FieldError, series::SeriesFormat, routes::plots::PlotKind,
+        routes::campaigns::ManifestFormat))
 )]
 struct ApiDoc;
 
@@ -68,6 +70,9 @@ fn documented_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(simulations::get_simulation, simulations::delete_simulation))
         .routes(routes!(simulations::get_series))
         .routes(routes!(simulations::get_events))
+        .routes(routes!(campaigns::create_campaign, campaigns::list_campaigns))
+        .routes(routes!(campaigns::get_campaign, campaigns::delete_campaign))
+        .routes(routes!(campaigns::get_manifest))
         .routes(routes!(analysis::get_spectrum))
         .routes(routes!(plots::get_plot))
         .routes(routes!(analysis::create_analysis))

@@ -115,8 +115,21 @@ pub struct SimulationStatus {
     pub summary: Option<serde_json::Value>,
     /// Why the job failed: a problem document with the solver's numbers.
     pub error: Option<Problem>,
+    /// The campaign this simulation is a record of, if any.
+    pub campaign: Option<CampaignRef>,
     /// Related resources.
     pub links: SimulationLinks,
+}
+
+/// A record's place in its campaign.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CampaignRef {
+    /// The campaign's id.
+    pub id: Uuid,
+    /// The record's index in it (0-based; its row in the manifest).
+    pub index: u32,
+    /// The campaign's status URL.
+    pub href: String,
 }
 
 impl SimulationStatus {
@@ -139,6 +152,11 @@ impl SimulationStatus {
             solver: SolverReport::of(&record.solver),
             summary: record.summary.clone(),
             error: record.error.as_ref().map(Problem::from_failure),
+            campaign: record.campaign.as_ref().map(|c| CampaignRef {
+                id: c.id,
+                index: c.index,
+                href: format!("/v1/campaigns/{}", c.id),
+            }),
             links: SimulationLinks::of(record.id),
         }
     }
@@ -245,4 +263,152 @@ pub struct Health {
     /// `ok` or `ready`.
     #[schema(example = "ok")]
     pub status: String,
+}
+
+/// How many of a campaign's records are in each status.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RecordCounts {
+    /// Waiting for a worker.
+    pub queued: u64,
+    /// Being simulated.
+    pub running: u64,
+    /// Finished whole.
+    pub succeeded: u64,
+    /// Stopped by an error.
+    pub failed: u64,
+    /// Cancelled.
+    pub cancelled: u64,
+}
+
+/// Links to a campaign's resources.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CampaignLinks {
+    /// This status document.
+    #[serde(rename = "self")]
+    pub self_: String,
+    /// One row per record: ids, axis values, labels, fault frequencies, indicators (`?format=json|csv`).
+    pub manifest: String,
+}
+
+/// A campaign: its status, record counts, progress, the request with its defaults filled in, and links.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CampaignStatus {
+    /// Campaign id (UUID v7).
+    pub id: Uuid,
+    /// `sweep` or `life`.
+    #[schema(example = "sweep")]
+    pub kind: String,
+    /// `queued` (no record started), `running`, then `succeeded` (every record did), `failed` (some
+    /// record failed) or `cancelled` (cancelled with records unfinished).
+    pub status: JobStatus,
+    /// Records in all.
+    #[schema(example = 6)]
+    pub records: u32,
+    /// Records per status.
+    pub counts: RecordCounts,
+    /// Finished records plus the running ones' progress, over all records, 0..1.
+    #[schema(example = 0.5)]
+    pub progress: f64,
+    /// Estimated seconds until the last record finishes, from the pace so far.
+    pub eta_s: Option<f64>,
+    /// A DELETE asked the unfinished records to stop.
+    pub cancel_requested: bool,
+    /// When the campaign was accepted.
+    pub created_at: DateTime<Utc>,
+    /// When its first record started.
+    pub started_at: Option<DateTime<Utc>>,
+    /// When its last record finished (once none is queued or running).
+    pub finished_at: Option<DateTime<Utc>>,
+    /// The campaign request with the design, seed and life defaults filled in.
+    #[schema(value_type = crate::campaign::CampaignRequest)]
+    pub request: serde_json::Value,
+    /// The pointers the records vary in: the manifest's axis columns.
+    pub axes: Vec<String>,
+    /// Internal solver steps of all records.
+    pub internal_steps: u64,
+    /// Output samples per channel of all records.
+    pub output_samples: u64,
+    /// A life: when the defect reached the failure size (h); absent when the life is censored (it
+    /// did not within `max_duration_h`) and for sweeps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failure_h: Option<f64>,
+    /// Related resources.
+    pub links: CampaignLinks,
+}
+
+impl CampaignStatus {
+    /// The view of a stored campaign and its tally.
+    pub fn of(
+        campaign: &crate::store::CampaignRecord,
+        document: &crate::campaign::CampaignDocument,
+        tally: &crate::store::CampaignTally,
+    ) -> Self {
+        let records = campaign.records;
+        let progress = if records == 0 { 1.0 } else { (tally.progress_sum / f64::from(records)).clamp(0.0, 1.0) };
+        let status = if tally.active() > 0 {
+            if tally.running > 0 || tally.total() > tally.queued { JobStatus::Running } else { JobStatus::Queued }
+        } else if campaign.cancel_requested {
+            JobStatus::Cancelled
+        } else if tally.failed > 0 {
+            JobStatus::Failed
+        } else if tally.cancelled > 0 {
+            JobStatus::Cancelled
+        } else {
+            JobStatus::Succeeded
+        };
+        let eta_s = match (status, tally.first_started_at) {
+            (JobStatus::Running, Some(started)) if progress > 0.0 => {
+                let elapsed = (Utc::now() - started).num_milliseconds().max(0) as f64 / 1e3;
+                Some(elapsed * (1.0 - progress) / progress)
+            }
+            _ => None,
+        };
+        let base = format!("/v1/campaigns/{}", campaign.id);
+        Self {
+            id: campaign.id,
+            kind: campaign.kind.clone(),
+            status,
+            records,
+            counts: RecordCounts {
+                queued: tally.queued,
+                running: tally.running,
+                succeeded: tally.succeeded,
+                failed: tally.failed,
+                cancelled: tally.cancelled,
+            },
+            progress,
+            eta_s,
+            cancel_requested: campaign.cancel_requested,
+            created_at: campaign.created_at,
+            started_at: tally.first_started_at,
+            finished_at: if status.is_terminal() { tally.last_finished_at } else { None },
+            request: serde_json::to_value(&document.request).unwrap_or_default(),
+            axes: document.axes.clone(),
+            internal_steps: document.internal_steps,
+            output_samples: document.output_samples,
+            failure_h: document.failure_h,
+            links: CampaignLinks { manifest: format!("{base}/manifest"), self_: base },
+        }
+    }
+}
+
+/// One page of campaigns, newest first.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CampaignList {
+    /// The campaigns on this page.
+    pub items: Vec<CampaignStatus>,
+    /// Pass as `cursor` to get the next page; absent on the last page.
+    pub next_cursor: Option<Uuid>,
+}
+
+/// The manifest as JSON: its columns (name and meaning) and one object per record keyed by column.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ManifestDocument {
+    /// The campaign.
+    pub campaign_id: Uuid,
+    /// The columns, in CSV order.
+    pub columns: Vec<crate::campaign::manifest::Column>,
+    /// One object per record, in record order.
+    #[schema(value_type = Vec<Object>)]
+    pub records: Vec<serde_json::Value>,
 }

@@ -3,8 +3,8 @@
 
 use super::job::Job;
 use crate::store::{
-    Admit, CampaignLink, CancelOutcome, IdempotencyTag, Inserted, JobId, JobPayload, JobRecord, NewJobRow, SeriesPlan,
-    Store, StoreError,
+    Admit, CampaignCancel, CampaignId, CampaignLink, CampaignRecord, CancelOutcome, IdempotencyTag, Inserted, JobId,
+    JobPayload, JobRecord, NewJobRow, SeriesPlan, Store, StoreError,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -184,6 +184,55 @@ impl JobQueue {
                 retry_after_s: a.retry_after_s,
             }),
         }
+    }
+
+    /// Commits a campaign and all its records' jobs in one transaction (record `i` of `jobs` gets
+    /// index `i`); returns once they are committed. The whole campaign's signal must fit the store's
+    /// byte budget; the records pass the shared queue's capacity (the campaign's limits bound them).
+    pub async fn submit_campaign<J: Job>(
+        &self,
+        campaign: &CampaignRecord,
+        jobs: Vec<NewJob<J>>,
+    ) -> Result<Vec<JobId>, SubmitError> {
+        let a = &self.admission;
+        if self.is_draining() {
+            return Err(SubmitError::Draining);
+        }
+        let bytes = jobs.iter().fold(0u64, |n, j| n.saturating_add(j.plan.total_bytes()));
+        if bytes > a.max_bytes {
+            return Err(SubmitError::OverBudget { bytes, limit: a.max_bytes });
+        }
+        let mut rows = Vec::with_capacity(jobs.len());
+        for (index, job) in jobs.into_iter().enumerate() {
+            let mut record = JobRecord::queued(J::KIND, job.plan);
+            record.tenant = campaign.tenant.clone();
+            record.campaign = Some(CampaignLink { id: campaign.id, index: index as u32 });
+            record.request = job.request;
+            record.fault_frequencies = job.fault_frequencies;
+            record.run = job.run;
+            rows.push(NewJobRow {
+                record,
+                payload: JobPayload::encode(&job.data)?,
+                max_attempts: a.max_attempts,
+                max_running: job.quota.max_running,
+            });
+        }
+        let ids: Vec<JobId> = rows.iter().map(|r| r.record.id).collect();
+        self.store.insert_campaign(campaign, rows).await?;
+        tracing::info!(campaign = %campaign.id, kind = %campaign.kind, records = ids.len(), "campaign queued");
+        Ok(ids)
+    }
+
+    /// Cancels a campaign's unfinished records, or deletes a finished campaign with its records.
+    pub async fn cancel_campaign(&self, id: CampaignId) -> Result<CampaignCancel, StoreError> {
+        let outcome = self.store.cancel_campaign(id).await?;
+        match &outcome {
+            CampaignCancel::Stopping { cancelled, stopping } => {
+                tracing::info!(campaign = %id, cancelled, stopping, "campaign cancellation requested")
+            }
+            CampaignCancel::Deleted => tracing::info!(campaign = %id, "campaign deleted"),
+        }
+        Ok(outcome)
     }
 
     fn match_idempotent(existing: JobRecord, tag: Option<&IdempotencyTag>) -> Result<Submitted, SubmitError> {

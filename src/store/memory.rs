@@ -4,14 +4,16 @@
 
 use super::rescue::{EndedAttempt, Next, after_attempt, lost_after};
 use super::{
-    Admit, AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
-    JobPayload, JobRecord, JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, Page, ProgressUpdate,
-    RescueReport, Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
+    Admit, AttemptEnd, Beat, CampaignCancel, CampaignId, CampaignPage, CampaignQuery, CampaignRecord, CampaignTally,
+    CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId, JobPayload, JobRecord,
+    JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, Page, ProgressUpdate, RescueReport, Retention,
+    SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
 };
 use chrono::{DateTime, Utc};
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
+use uuid::Uuid;
 
 struct Entry {
     record: JobRecord,
@@ -27,6 +29,22 @@ struct Entry {
 }
 
 impl Entry {
+    /// A job as inserted: queued, unowned, no signal yet.
+    fn queued(row: NewJobRow) -> Self {
+        Self {
+            record: row.record,
+            payload: row.payload,
+            max_attempts: row.max_attempts,
+            lost_attempts: 0,
+            owner: None,
+            claimed_at: None,
+            chunks: Vec::new(),
+            end: None,
+            bytes: 0,
+            max_running: row.max_running,
+        }
+    }
+
     fn holds(&self, lease: &Lease) -> bool {
         self.record.status == JobStatus::Running
             && self.record.attempt == lease.attempt
@@ -49,11 +67,45 @@ struct Inner {
     instances: HashMap<InstanceId, Registered>,
     turns: HashMap<String, DateTime<Utc>>,
     api_keys: BTreeMap<(DateTime<Utc>, String), KeyRecord>,
+    campaigns: BTreeMap<CampaignId, CampaignRecord>,
 }
 
 impl Inner {
     fn missing(&self, id: JobId) -> StoreError {
         if self.tombstones.contains_key(&id) { StoreError::Gone(id) } else { StoreError::NotFound(id) }
+    }
+
+    fn tombstone(&mut self, id: Uuid, tenant: String) {
+        if self.tombstones.insert(id, tenant).is_none() {
+            self.tombstone_order.push_back(id);
+            if self.tombstone_order.len() as u64 > MAX_TOMBSTONES
+                && let Some(old) = self.tombstone_order.pop_front()
+            {
+                self.tombstones.remove(&old);
+            }
+        }
+    }
+
+    fn campaign(&self, id: CampaignId) -> Result<&CampaignRecord, StoreError> {
+        self.campaigns.get(&id).ok_or_else(|| {
+            if self.tombstones.contains_key(&id) { StoreError::CampaignGone(id) } else { StoreError::NoCampaign(id) }
+        })
+    }
+
+    /// The campaign's records, in index order.
+    fn campaign_records(&self, id: CampaignId) -> Vec<&Entry> {
+        let mut records: Vec<&Entry> =
+            self.jobs.values().filter(|e| e.record.campaign.as_ref().is_some_and(|c| c.id == id)).collect();
+        records.sort_by_key(|e| e.record.campaign.as_ref().map(|c| c.index));
+        records
+    }
+
+    fn tally(&self, id: CampaignId) -> CampaignTally {
+        let mut tally = CampaignTally::default();
+        for entry in self.campaign_records(id) {
+            tally.add(&entry.record);
+        }
+        tally
     }
 
     fn entry(&mut self, id: JobId) -> Result<&mut Entry, StoreError> {
@@ -76,14 +128,7 @@ impl Inner {
         if let Some(tag) = &entry.record.idempotency {
             self.keys.remove(&(entry.record.tenant.clone(), tag.key.clone()));
         }
-        if self.tombstones.insert(id, entry.record.tenant).is_none() {
-            self.tombstone_order.push_back(id);
-            if self.tombstone_order.len() as u64 > MAX_TOMBSTONES
-                && let Some(old) = self.tombstone_order.pop_front()
-            {
-                self.tombstones.remove(&old);
-            }
-        }
+        self.tombstone(id, entry.record.tenant);
     }
 
     /// Ends the attempt of job `id` (its owner is gone or gave it back) and applies the rule of
@@ -201,34 +246,21 @@ impl Store for MemoryStore {
         {
             return Ok(Inserted::Existing(Box::new(existing.record.clone())));
         }
-        let queued = inner.jobs.values().filter(|e| e.record.status == JobStatus::Queued).count() as u64;
+        // Campaign records are bounded by their campaign's limits, not by the shared queue.
+        let waiting = |e: &&Entry| e.record.status == JobStatus::Queued && e.record.campaign.is_none();
+        let queued = inner.jobs.values().filter(waiting).count() as u64;
         if queued >= admit.queue_capacity {
             return Ok(Inserted::QueueFull { queued });
         }
-        let tenant_queued = inner
-            .jobs
-            .values()
-            .filter(|e| e.record.status == JobStatus::Queued && e.record.tenant == record.tenant)
-            .count() as u64;
+        let tenant_queued =
+            inner.jobs.values().filter(|e| waiting(e) && e.record.tenant == record.tenant).count() as u64;
         if tenant_queued >= admit.tenant_max_queued {
             return Ok(Inserted::TenantQuotaFull { queued: tenant_queued });
         }
         if let Some(key) = key {
             inner.keys.insert(key, record.id);
         }
-        let entry = Entry {
-            record,
-            payload: job.payload,
-            max_attempts: job.max_attempts,
-            lost_attempts: 0,
-            owner: None,
-            claimed_at: None,
-            chunks: Vec::new(),
-            end: None,
-            bytes: 0,
-            max_running: job.max_running,
-        };
-        inner.jobs.insert(entry.record.id, entry);
+        inner.jobs.insert(record.id, Entry::queued(NewJobRow { record, ..job }));
         drop(inner);
         self.hub.job_queued();
         Ok(Inserted::New)
@@ -526,12 +558,14 @@ impl Store for MemoryStore {
         let mut finished: Vec<(DateTime<Utc>, JobId, u64)> = inner
             .jobs
             .iter()
-            .filter(|(_, e)| e.record.status.is_terminal())
+            .filter(|(_, e)| e.record.status.is_terminal() && e.record.campaign.is_none())
             .map(|(id, e)| (e.record.finished_at.unwrap_or(e.record.created_at), *id, e.bytes))
             .collect();
         finished.sort();
-        let mut jobs = inner.jobs.len() as u64;
-        let mut bytes: u64 = inner.jobs.values().map(|e| e.bytes).sum();
+        // Campaign records go with their campaign: retention neither counts nor deletes them.
+        let standalone = || inner.jobs.values().filter(|e| e.record.campaign.is_none());
+        let mut jobs = standalone().count() as u64;
+        let mut bytes: u64 = standalone().map(|e| e.bytes).sum();
         let mut doomed = Vec::new();
         for (finished_at, id, job_bytes) in finished {
             let too_old = retention
@@ -578,5 +612,106 @@ impl Store for MemoryStore {
         let Some(key) = inner.api_keys.values_mut().find(|k| k.id == id) else { return Ok(None) };
         key.revoked_at.get_or_insert_with(now_micros);
         Ok(Some(key.clone()))
+    }
+
+    async fn insert_campaign(&self, campaign: &CampaignRecord, records: Vec<NewJobRow>) -> Result<(), StoreError> {
+        let mut inner = self.lock();
+        let taken = |id: &Uuid| inner.jobs.contains_key(id) || inner.tombstones.contains_key(id);
+        if inner.campaigns.contains_key(&campaign.id) || taken(&campaign.id) {
+            return Err(StoreError::Duplicate(campaign.id));
+        }
+        if let Some(row) = records.iter().find(|row| taken(&row.record.id)) {
+            return Err(StoreError::Duplicate(row.record.id));
+        }
+        inner.campaigns.insert(campaign.id, campaign.clone());
+        for row in records {
+            inner.jobs.insert(row.record.id, Entry::queued(row));
+        }
+        drop(inner);
+        self.hub.job_queued();
+        Ok(())
+    }
+
+    async fn campaign(&self, id: CampaignId) -> Result<(CampaignRecord, CampaignTally), StoreError> {
+        let inner = self.lock();
+        let campaign = inner.campaign(id)?.clone();
+        Ok((campaign, inner.tally(id)))
+    }
+
+    async fn list_campaigns(&self, query: &CampaignQuery) -> Result<CampaignPage, StoreError> {
+        let inner = self.lock();
+        let upper = match query.cursor {
+            Some(c) => std::ops::Bound::Excluded(c),
+            None => std::ops::Bound::Unbounded,
+        };
+        let mut matching = inner
+            .campaigns
+            .range((std::ops::Bound::Unbounded, upper))
+            .rev()
+            .map(|(_, c)| c)
+            .filter(|c| query.tenant.as_ref().is_none_or(|t| c.tenant == *t));
+        let campaigns: Vec<(CampaignRecord, CampaignTally)> =
+            matching.by_ref().take(query.limit).map(|c| (c.clone(), inner.tally(c.id))).collect();
+        let more = matching.next().is_some();
+        let next_cursor = if more { campaigns.last().map(|(c, _)| c.id) } else { None };
+        Ok(CampaignPage { campaigns, next_cursor })
+    }
+
+    async fn campaign_records(&self, id: CampaignId, from: u32, limit: u32) -> Result<Vec<JobRecord>, StoreError> {
+        let inner = self.lock();
+        inner.campaign(id)?;
+        Ok(inner
+            .campaign_records(id)
+            .into_iter()
+            .filter(|e| e.record.campaign.as_ref().is_some_and(|c| c.index >= from))
+            .take(limit as usize)
+            .map(|e| e.record.clone())
+            .collect())
+    }
+
+    async fn cancel_campaign(&self, id: CampaignId) -> Result<CampaignCancel, StoreError> {
+        let mut inner = self.lock();
+        let tenant = inner.campaign(id)?.tenant.clone();
+        let ids: Vec<JobId> = inner.campaign_records(id).iter().map(|e| e.record.id).collect();
+        let active = ids.iter().any(|job| inner.jobs.get(job).is_some_and(|e| !e.record.status.is_terminal()));
+        if !active {
+            for job in &ids {
+                inner.drop_job(*job);
+            }
+            inner.campaigns.remove(&id);
+            inner.tombstone(id, tenant);
+            drop(inner);
+            self.wake(ids);
+            return Ok(CampaignCancel::Deleted);
+        }
+        if let Some(campaign) = inner.campaigns.get_mut(&id) {
+            campaign.cancel_requested = true;
+        }
+        let (mut cancelled, mut stopping) = (Vec::new(), Vec::new());
+        let now = now_micros();
+        for job in &ids {
+            let Some(entry) = inner.jobs.get_mut(job) else { continue };
+            match entry.record.status {
+                JobStatus::Queued => {
+                    entry.record.status = JobStatus::Cancelled;
+                    entry.record.cancel_requested = true;
+                    entry.record.finished_at = Some(now);
+                    entry.end = Some(SeriesEnd::Cancelled { samples: 0 });
+                    cancelled.push(*job);
+                }
+                JobStatus::Running if !entry.record.cancel_requested => {
+                    entry.record.cancel_requested = true;
+                    stopping.push(*job);
+                }
+                _ => {}
+            }
+        }
+        drop(inner);
+        for job in &stopping {
+            self.hub.cancel_requested(*job);
+        }
+        let outcome = CampaignCancel::Stopping { cancelled: cancelled.len() as u64, stopping: stopping.len() as u64 };
+        self.wake(cancelled.into_iter().chain(stopping));
+        Ok(outcome)
     }
 }

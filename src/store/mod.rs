@@ -9,6 +9,7 @@
 //! lease expired are requeued by whichever instance sweeps first, up to `jobs.max_attempts`.
 //! Chunks are insert-only rows per attempt, so a retried attempt never mixes with a dead one's.
 
+mod campaign;
 mod hub;
 mod keys;
 mod memory;
@@ -18,6 +19,7 @@ mod rescue;
 mod sql;
 mod sqlite;
 
+pub use campaign::{CampaignCancel, CampaignId, CampaignPage, CampaignQuery, CampaignRecord, CampaignTally};
 pub use hub::{Hub, JobWatch, POLL_INTERVAL};
 pub use keys::{KeyRecord, QuotaOverrides, Role};
 pub use memory::MemoryStore;
@@ -48,6 +50,12 @@ pub enum StoreError {
     /// A job with this id already exists.
     #[error("job {0} already exists")]
     Duplicate(JobId),
+    /// No campaign with this id was ever stored (or its tombstone has been forgotten).
+    #[error("no campaign {0}")]
+    NoCampaign(CampaignId),
+    /// The campaign existed but was deleted.
+    #[error("campaign {0} was deleted")]
+    CampaignGone(CampaignId),
     /// A write under a lease that no longer holds: the job was rescued, cancelled or finished by
     /// someone else. The attempt that made it must stop.
     #[error("attempt {attempt} of job {job} no longer owns it; the write was refused")]
@@ -416,6 +424,25 @@ pub trait Store: Send + Sync + 'static {
     /// Revokes a key (from the next request on, on every replica); `None` when there is no such key,
     /// else the key as it now is (revoking twice keeps the first time).
     async fn revoke_key(&self, id: &str) -> Result<Option<KeyRecord>, StoreError>;
+
+    /// Commits a campaign and every one of its records (queued jobs linked to it) in one transaction;
+    /// the records pass the shared queue's capacity and the tenant's queued quota (the campaign's own
+    /// limits bound them). `Duplicate` when the campaign id or a record id is taken.
+    async fn insert_campaign(&self, campaign: &CampaignRecord, records: Vec<NewJobRow>) -> Result<(), StoreError>;
+
+    /// The campaign and how its records stand.
+    async fn campaign(&self, id: CampaignId) -> Result<(CampaignRecord, CampaignTally), StoreError>;
+
+    /// Campaigns newest first, cursor-paginated.
+    async fn list_campaigns(&self, query: &CampaignQuery) -> Result<CampaignPage, StoreError>;
+
+    /// At most `limit` of the campaign's records from index `from` on, in index order.
+    async fn campaign_records(&self, id: CampaignId, from: u32, limit: u32) -> Result<Vec<JobRecord>, StoreError>;
+
+    /// Cancels the campaign's queued records and asks its running ones to stop; a campaign none of
+    /// whose records is active is deleted with its records (their ids, and its own, answer `Gone`; the
+    /// campaign's tombstone keeps its tenant for [`Store::deleted_tenant`]).
+    async fn cancel_campaign(&self, id: CampaignId) -> Result<CampaignCancel, StoreError>;
 }
 
 /// One channel of a job's signal as stored so far, widened to f64, in order; `samples` sizes the buffer.

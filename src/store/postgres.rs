@@ -6,13 +6,14 @@
 
 use super::rescue::Next;
 use super::sql::{
-    AttemptRow, JobRow, View, chunk_blob, chunk_from_blob, from_json, is_unique_violation, job_columns, key_columns,
-    parse_status, to_i64, to_json, unavailable,
+    AttemptRow, CampaignRow, JobRow, TallyGroup, View, campaign_columns, chunk_blob, chunk_from_blob, from_json,
+    is_unique_violation, job_columns, key_columns, parse_status, tally, to_i64, to_json, unavailable,
 };
 use super::{
-    Admit, AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
-    JobPayload, JobRecord, JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page,
-    ProgressUpdate, RescueReport, Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
+    Admit, AttemptEnd, Beat, CampaignCancel, CampaignId, CampaignPage, CampaignQuery, CampaignRecord, CampaignTally,
+    CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId, JobPayload, JobRecord,
+    JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page, ProgressUpdate, RescueReport,
+    Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
 };
 use sqlx::postgres::{PgConnectOptions, PgListener, PgPoolOptions, PgRow};
 use sqlx::{PgConnection, PgPool, Row};
@@ -199,6 +200,79 @@ async fn end_attempts(
     Ok(())
 }
 
+/// Inserts a queued job row inside `tx`; the database's answer as is (a unique violation means the id
+/// or the tenant's idempotency key is taken), after the row's JSON encoded.
+async fn insert_job(
+    tx: &mut PgConnection,
+    job: &NewJobRow,
+) -> Result<Result<sqlx::postgres::PgQueryResult, sqlx::Error>, StoreError> {
+    let r = &job.record;
+    Ok(sqlx::query(
+        "INSERT INTO jobs (id, kind, tenant, campaign_id, campaign_index, status, created_at, progress, \
+         cancel_requested, attempt, max_attempts, payload, view, solver, previous_attempts, idempotency_key, \
+         idempotency_sha256, max_running) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18)",
+    )
+    .bind(r.id)
+    .bind(&r.kind)
+    .bind(&r.tenant)
+    .bind(r.campaign.as_ref().map(|c| c.id))
+    .bind(r.campaign.as_ref().map(|c| i64::from(c.index)))
+    .bind(r.status.as_str())
+    .bind(r.created_at)
+    .bind(r.progress)
+    .bind(r.cancel_requested)
+    .bind(i64::from(r.attempt))
+    .bind(i64::from(job.max_attempts))
+    .bind(to_json(job.payload.json())?)
+    .bind(View::json(r)?)
+    .bind(to_json(&r.solver)?)
+    .bind(to_json(&r.previous_attempts)?)
+    .bind(r.idempotency.as_ref().map(|t| t.key.clone()))
+    .bind(r.idempotency.as_ref().map(|t| t.body_sha256.clone()))
+    .bind(to_i64(job.max_running))
+    .execute(&mut *tx)
+    .await)
+}
+
+fn campaign_record(row: &PgRow) -> Result<CampaignRecord, StoreError> {
+    CampaignRow {
+        id: row.try_get("id").map_err(unavailable)?,
+        tenant: row.try_get("tenant").map_err(unavailable)?,
+        kind: row.try_get("kind").map_err(unavailable)?,
+        created_at: row.try_get("created_at").map_err(unavailable)?,
+        records: row.try_get("records").map_err(unavailable)?,
+        cancel_requested: row.try_get("cancel_requested").map_err(unavailable)?,
+        document: row.try_get("document").map_err(unavailable)?,
+    }
+    .into_record()
+}
+
+/// How the campaign's records stand.
+async fn campaign_tally(conn: &mut PgConnection, id: CampaignId) -> Result<CampaignTally, StoreError> {
+    let rows = sqlx::query(
+        "SELECT status, count(*) AS n, COALESCE(sum(progress), 0)::float8 AS progress, min(started_at) AS first_started, \
+         max(finished_at) AS last_finished FROM jobs WHERE campaign_id = $1 GROUP BY status",
+    )
+    .bind(id)
+    .fetch_all(&mut *conn)
+    .await
+    .map_err(unavailable)?;
+    let groups = rows
+        .iter()
+        .map(|row| {
+            Ok(TallyGroup {
+                status: row.try_get("status").map_err(unavailable)?,
+                count: row.try_get("n").map_err(unavailable)?,
+                progress: row.try_get("progress").map_err(unavailable)?,
+                first_started_at: row.try_get("first_started").map_err(unavailable)?,
+                last_finished_at: row.try_get("last_finished").map_err(unavailable)?,
+            })
+        })
+        .collect::<Result<Vec<_>, StoreError>>()?;
+    tally(groups)
+}
+
 /// Deletes a job, its chunks and records its tombstone, inside `tx`.
 async fn drop_job(tx: &mut PgConnection, id: JobId) -> Result<(), StoreError> {
     sqlx::query("DELETE FROM chunks WHERE job_id = $1").bind(id).execute(&mut *tx).await.map_err(unavailable)?;
@@ -294,19 +368,22 @@ impl Store for PostgresStore {
         }
         // Concurrent inserts on other replicas may overshoot the capacity by their number: the queue bound
         // is a guard against runaway submission, not an exact count.
-        let queued: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs WHERE status = 'queued'")
-            .fetch_one(&mut *tx)
-            .await
-            .map_err(unavailable)?;
-        if queued.max(0) as u64 >= admit.queue_capacity {
-            return Ok(Inserted::QueueFull { queued: queued.max(0) as u64 });
-        }
-        let tenant_queued: i64 =
-            sqlx::query_scalar("SELECT count(*) FROM jobs WHERE tenant = $1 AND status = 'queued'")
-                .bind(&r.tenant)
+        // Campaign records are bounded by their campaign's limits, not by the shared queue.
+        let queued: i64 =
+            sqlx::query_scalar("SELECT count(*) FROM jobs WHERE status = 'queued' AND campaign_id IS NULL")
                 .fetch_one(&mut *tx)
                 .await
                 .map_err(unavailable)?;
+        if queued.max(0) as u64 >= admit.queue_capacity {
+            return Ok(Inserted::QueueFull { queued: queued.max(0) as u64 });
+        }
+        let tenant_queued: i64 = sqlx::query_scalar(
+            "SELECT count(*) FROM jobs WHERE tenant = $1 AND status = 'queued' AND campaign_id IS NULL",
+        )
+        .bind(&r.tenant)
+        .fetch_one(&mut *tx)
+        .await
+        .map_err(unavailable)?;
         if tenant_queued.max(0) as u64 >= admit.tenant_max_queued {
             return Ok(Inserted::TenantQuotaFull { queued: tenant_queued.max(0) as u64 });
         }
@@ -318,32 +395,7 @@ impl Store for PostgresStore {
         if taken.is_some() {
             return Err(StoreError::Duplicate(r.id));
         }
-        let inserted = sqlx::query(
-            "INSERT INTO jobs (id, kind, tenant, campaign_id, campaign_index, status, created_at, progress, \
-             cancel_requested, attempt, max_attempts, payload, view, solver, previous_attempts, idempotency_key, \
-             idempotency_sha256, max_running) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18)",
-        )
-        .bind(r.id)
-        .bind(&r.kind)
-        .bind(&r.tenant)
-        .bind(r.campaign.as_ref().map(|c| c.id))
-        .bind(r.campaign.as_ref().map(|c| i64::from(c.index)))
-        .bind(r.status.as_str())
-        .bind(r.created_at)
-        .bind(r.progress)
-        .bind(r.cancel_requested)
-        .bind(i64::from(r.attempt))
-        .bind(i64::from(job.max_attempts))
-        .bind(to_json(job.payload.json())?)
-        .bind(View::json(r)?)
-        .bind(to_json(&r.solver)?)
-        .bind(to_json(&r.previous_attempts)?)
-        .bind(r.idempotency.as_ref().map(|t| t.key.clone()))
-        .bind(r.idempotency.as_ref().map(|t| t.body_sha256.clone()))
-        .bind(to_i64(job.max_running))
-        .execute(&mut *tx)
-        .await;
+        let inserted = insert_job(&mut tx, &job).await?;
         match inserted {
             Ok(_) => {}
             Err(e) if is_unique_violation(&e) => {
@@ -789,18 +841,21 @@ impl Store for PostgresStore {
     async fn expire(&self, retention: &Retention) -> Result<u64, StoreError> {
         let mut deleted = 0u64;
         loop {
-            let totals = sqlx::query("SELECT count(*) AS jobs, COALESCE(sum(bytes), 0)::bigint AS bytes FROM jobs")
-                .fetch_one(&self.pool)
-                .await
-                .map_err(unavailable)?;
+            // Campaign records go with their campaign: retention neither counts nor deletes them.
+            let totals = sqlx::query(
+                "SELECT count(*) AS jobs, COALESCE(sum(bytes), 0)::bigint AS bytes FROM jobs WHERE campaign_id IS NULL",
+            )
+            .fetch_one(&self.pool)
+            .await
+            .map_err(unavailable)?;
             let (mut jobs, mut bytes) = (
                 totals.try_get::<i64, _>("jobs").map_err(unavailable)?.max(0) as u64,
                 totals.try_get::<i64, _>("bytes").map_err(unavailable)?.max(0) as u64,
             );
             let oldest = sqlx::query(
                 "SELECT id, ($1::float8 IS NOT NULL AND finished_at < now() - make_interval(secs => $1)) AS too_old, \
-                 bytes FROM jobs WHERE finished_at IS NOT NULL AND status IN ('succeeded', 'failed', 'cancelled') \
-                 ORDER BY finished_at, id LIMIT $2",
+                 bytes FROM jobs WHERE finished_at IS NOT NULL AND campaign_id IS NULL AND \
+                 status IN ('succeeded', 'failed', 'cancelled') ORDER BY finished_at, id LIMIT $2",
             )
             .bind(retention.max_age.map(|a| a.as_secs_f64()))
             .bind(i64::from(retention.batch.max(1)))
@@ -907,6 +962,189 @@ impl Store for PostgresStore {
         .await
         .map_err(unavailable)?;
         row.as_ref().map(key_record).transpose()
+    }
+
+    async fn insert_campaign(&self, campaign: &CampaignRecord, records: Vec<NewJobRow>) -> Result<(), StoreError> {
+        let mut tx = self.begin().await?;
+        let taken: Option<i32> = sqlx::query_scalar("SELECT 1 FROM tombstones WHERE id = $1")
+            .bind(campaign.id)
+            .fetch_optional(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        if taken.is_some() {
+            return Err(StoreError::Duplicate(campaign.id));
+        }
+        let inserted = sqlx::query(concat!(
+            "INSERT INTO campaigns (",
+            campaign_columns!(),
+            ") VALUES ($1, $2, $3, $4, $5, $6, $7)"
+        ))
+        .bind(campaign.id)
+        .bind(&campaign.tenant)
+        .bind(&campaign.kind)
+        .bind(campaign.created_at)
+        .bind(i64::from(campaign.records))
+        .bind(campaign.cancel_requested)
+        .bind(to_json(&campaign.document)?)
+        .execute(&mut *tx)
+        .await;
+        match inserted {
+            Ok(_) => {}
+            Err(e) if is_unique_violation(&e) => return Err(StoreError::Duplicate(campaign.id)),
+            Err(e) => return Err(unavailable(e)),
+        }
+        for row in &records {
+            match insert_job(&mut tx, row).await? {
+                Ok(_) => {}
+                Err(e) if is_unique_violation(&e) => return Err(StoreError::Duplicate(row.record.id)),
+                Err(e) => return Err(unavailable(e)),
+            }
+        }
+        notify(&mut tx, QUEUE_CHANNEL, String::new()).await?;
+        tx.commit().await.map_err(unavailable)?;
+        self.hub.job_queued();
+        Ok(())
+    }
+
+    async fn campaign(&self, id: CampaignId) -> Result<(CampaignRecord, CampaignTally), StoreError> {
+        let mut conn = self.pool.acquire().await.map_err(unavailable)?;
+        let row = sqlx::query(concat!("SELECT ", campaign_columns!(), " FROM campaigns WHERE id = $1"))
+            .bind(id)
+            .fetch_optional(&mut *conn)
+            .await
+            .map_err(unavailable)?;
+        let Some(row) = row else {
+            let gone: Option<i32> = sqlx::query_scalar("SELECT 1 FROM tombstones WHERE id = $1")
+                .bind(id)
+                .fetch_optional(&mut *conn)
+                .await
+                .map_err(unavailable)?;
+            return Err(if gone.is_some() { StoreError::CampaignGone(id) } else { StoreError::NoCampaign(id) });
+        };
+        let campaign = campaign_record(&row)?;
+        Ok((campaign, campaign_tally(&mut conn, id).await?))
+    }
+
+    async fn list_campaigns(&self, query: &CampaignQuery) -> Result<CampaignPage, StoreError> {
+        let limit = query.limit.min(10_000);
+        let mut conn = self.pool.acquire().await.map_err(unavailable)?;
+        let rows = sqlx::query(concat!(
+            "SELECT ",
+            campaign_columns!(),
+            " FROM campaigns WHERE ($1::uuid IS NULL OR id < $1) AND ($3::text IS NULL OR tenant = $3) \
+             ORDER BY id DESC LIMIT $2"
+        ))
+        .bind(query.cursor)
+        .bind(limit as i64 + 1)
+        .bind(query.tenant.as_deref())
+        .fetch_all(&mut *conn)
+        .await
+        .map_err(unavailable)?;
+        let more = rows.len() > limit;
+        let mut campaigns = Vec::new();
+        for row in rows.iter().take(limit) {
+            let campaign = campaign_record(row)?;
+            let tally = campaign_tally(&mut conn, campaign.id).await?;
+            campaigns.push((campaign, tally));
+        }
+        let next_cursor = if more { campaigns.last().map(|(c, _)| c.id) } else { None };
+        Ok(CampaignPage { campaigns, next_cursor })
+    }
+
+    async fn campaign_records(&self, id: CampaignId, from: u32, limit: u32) -> Result<Vec<JobRecord>, StoreError> {
+        self.campaign(id).await?;
+        let rows = sqlx::query(concat!(
+            "SELECT ",
+            job_columns!(),
+            " FROM jobs WHERE campaign_id = $1 AND campaign_index >= $2 ORDER BY campaign_index LIMIT $3"
+        ))
+        .bind(id)
+        .bind(i64::from(from))
+        .bind(i64::from(limit))
+        .fetch_all(&self.pool)
+        .await
+        .map_err(unavailable)?;
+        rows.iter().map(record).collect()
+    }
+
+    async fn cancel_campaign(&self, id: CampaignId) -> Result<CampaignCancel, StoreError> {
+        let mut tx = self.begin().await?;
+        // The campaign row locked: two cancellations (or a cancellation and a delete) take turns.
+        let tenant: Option<String> = sqlx::query_scalar("SELECT tenant FROM campaigns WHERE id = $1 FOR UPDATE")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        if tenant.is_none() {
+            drop(tx);
+            return Err(self.campaign(id).await.err().unwrap_or(StoreError::NoCampaign(id)));
+        }
+        let rows = sqlx::query("SELECT id, status, cancel_requested FROM jobs WHERE campaign_id = $1 FOR UPDATE")
+            .bind(id)
+            .fetch_all(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        let mut records = Vec::with_capacity(rows.len());
+        for row in &rows {
+            let job: JobId = row.try_get("id").map_err(unavailable)?;
+            let status = parse_status(&row.try_get::<String, _>("status").map_err(unavailable)?)?;
+            let asked: bool = row.try_get("cancel_requested").map_err(unavailable)?;
+            records.push((job, status, asked));
+        }
+        if records.iter().all(|(_, status, _)| status.is_terminal()) {
+            for (job, _, _) in &records {
+                drop_job(&mut tx, *job).await?;
+            }
+            sqlx::query(
+                "INSERT INTO tombstones (id, deleted_at, tenant) SELECT id, $2, tenant FROM campaigns WHERE id = $1 \
+                 ON CONFLICT (id) DO NOTHING",
+            )
+            .bind(id)
+            .bind(now_micros())
+            .execute(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+            sqlx::query("DELETE FROM campaigns WHERE id = $1").bind(id).execute(&mut *tx).await.map_err(unavailable)?;
+            tx.commit().await.map_err(unavailable)?;
+            self.wake(records.iter().map(|(job, _, _)| *job));
+            return Ok(CampaignCancel::Deleted);
+        }
+        sqlx::query("UPDATE campaigns SET cancel_requested = true WHERE id = $1")
+            .bind(id)
+            .execute(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        let end = to_json(&SeriesEnd::Cancelled { samples: 0 })?;
+        let cancelled: Vec<JobId> = sqlx::query_scalar(
+            "UPDATE jobs SET status = 'cancelled', cancel_requested = true, finished_at = $2, series_end = $3 \
+             WHERE campaign_id = $1 AND status = 'queued' RETURNING id",
+        )
+        .bind(id)
+        .bind(now_micros())
+        .bind(end)
+        .fetch_all(&mut *tx)
+        .await
+        .map_err(unavailable)?;
+        let stopping: Vec<JobId> = sqlx::query_scalar(
+            "UPDATE jobs SET cancel_requested = true WHERE campaign_id = $1 AND status = 'running' \
+             AND NOT cancel_requested RETURNING id",
+        )
+        .bind(id)
+        .fetch_all(&mut *tx)
+        .await
+        .map_err(unavailable)?;
+        for job in &stopping {
+            notify(&mut tx, CANCEL_CHANNEL, job.to_string()).await?;
+        }
+        for job in cancelled.iter().chain(&stopping) {
+            notify(&mut tx, JOB_CHANNEL, job.to_string()).await?;
+        }
+        tx.commit().await.map_err(unavailable)?;
+        for job in &stopping {
+            self.hub.cancel_requested(*job);
+        }
+        self.wake(cancelled.iter().chain(&stopping).copied());
+        Ok(CampaignCancel::Stopping { cancelled: cancelled.len() as u64, stopping: stopping.len() as u64 })
     }
 }
 

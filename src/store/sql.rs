@@ -2,8 +2,9 @@
 //! and the mapping of database errors.
 
 use super::{
-    AttemptRecord, CampaignLink, IdempotencyTag, JobFailure, JobId, JobRecord, JobStatus, KeyRecord, QuotaOverrides,
-    Role, SeriesEnd, SeriesPlan, SolverTotals, StoreError, StoredChunk,
+    AttemptRecord, CampaignId, CampaignLink, CampaignRecord, CampaignTally, IdempotencyTag, JobFailure, JobId,
+    JobRecord, JobStatus, KeyRecord, QuotaOverrides, Role, SeriesEnd, SeriesPlan, SolverTotals, StoreError,
+    StoredChunk,
 };
 use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
@@ -306,5 +307,74 @@ mod tests {
         }
         assert_eq!((back.index, back.start_sample), (3, 3072));
         assert!(matches!(chunk_from_blob(3, 3072, 4, 2, &blob), Err(StoreError::Corrupt(_))));
+    }
+}
+
+/// One status group of a campaign's records, as both SQL stores count them
+/// (`SELECT status, count(*), sum(progress), min(started_at), max(finished_at) ... GROUP BY status`).
+#[derive(Debug)]
+pub(crate) struct TallyGroup {
+    pub status: String,
+    pub count: i64,
+    pub progress: f64,
+    pub first_started_at: Option<DateTime<Utc>>,
+    pub last_finished_at: Option<DateTime<Utc>>,
+}
+
+/// The campaign's tally from its status groups (a finished record counts as done, whatever its progress).
+pub(crate) fn tally(groups: Vec<TallyGroup>) -> Result<CampaignTally, StoreError> {
+    let mut tally = CampaignTally::default();
+    for group in groups {
+        let status = parse_status(&group.status)?;
+        let count = group.count.max(0) as u64;
+        match status {
+            JobStatus::Queued => tally.queued += count,
+            JobStatus::Running => tally.running += count,
+            JobStatus::Succeeded => tally.succeeded += count,
+            JobStatus::Failed => tally.failed += count,
+            JobStatus::Cancelled => tally.cancelled += count,
+        }
+        tally.progress_sum += if status.is_terminal() { count as f64 } else { group.progress };
+        tally.first_started_at = match (tally.first_started_at, group.first_started_at) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        tally.last_finished_at = tally.last_finished_at.max(group.last_finished_at);
+    }
+    Ok(tally)
+}
+
+/// The columns of a campaign row, in the order [`CampaignRow`] expects.
+macro_rules! campaign_columns {
+    () => {
+        "id, tenant, kind, created_at, records, cancel_requested, document"
+    };
+}
+pub(crate) use campaign_columns;
+
+/// A campaign row as read, whatever the backend's column types.
+#[derive(Debug)]
+pub(crate) struct CampaignRow {
+    pub id: CampaignId,
+    pub tenant: String,
+    pub kind: String,
+    pub created_at: DateTime<Utc>,
+    pub records: i64,
+    pub cancel_requested: bool,
+    pub document: String,
+}
+
+impl CampaignRow {
+    /// The record this row stores.
+    pub fn into_record(self) -> Result<CampaignRecord, StoreError> {
+        Ok(CampaignRecord {
+            id: self.id,
+            tenant: self.tenant,
+            kind: self.kind,
+            created_at: self.created_at,
+            records: to_u32(self.records, "records")?,
+            cancel_requested: self.cancel_requested,
+            document: from_json(&self.document)?,
+        })
     }
 }

@@ -6,13 +6,14 @@
 
 use super::rescue::Next;
 use super::sql::{
-    AttemptRow, JobRow, View, chunk_blob, chunk_from_blob, is_unique_violation, job_columns, key_columns, to_i64,
-    to_json, unavailable,
+    AttemptRow, CampaignRow, JobRow, TallyGroup, View, campaign_columns, chunk_blob, chunk_from_blob,
+    is_unique_violation, job_columns, key_columns, tally, to_i64, to_json, unavailable,
 };
 use super::{
-    Admit, AttemptEnd, Beat, CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId,
-    JobPayload, JobRecord, JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page,
-    ProgressUpdate, RescueReport, Retention, Store, StoreError, StoreStats, StoredChunk, now_micros,
+    Admit, AttemptEnd, Beat, CampaignCancel, CampaignId, CampaignPage, CampaignQuery, CampaignRecord, CampaignTally,
+    CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId, JobPayload, JobRecord,
+    JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page, ProgressUpdate, RescueReport,
+    Retention, Store, StoreError, StoreStats, StoredChunk, now_micros,
 };
 use chrono::{DateTime, Utc};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
@@ -180,6 +181,79 @@ impl SqliteStore {
     }
 }
 
+/// Inserts a queued job row inside `tx`; `Duplicate` when its id is taken.
+async fn insert_job(tx: &mut SqliteConnection, job: &NewJobRow) -> Result<(), StoreError> {
+    let r = &job.record;
+    let inserted = sqlx::query(
+        "INSERT INTO jobs (id, kind, tenant, campaign_id, campaign_index, status, created_at, progress, \
+         cancel_requested, attempt, max_attempts, payload, view, solver, previous_attempts, idempotency_key, \
+         idempotency_sha256, max_running) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(r.id.to_string())
+    .bind(&r.kind)
+    .bind(&r.tenant)
+    .bind(r.campaign.as_ref().map(|c| c.id.to_string()))
+    .bind(r.campaign.as_ref().map(|c| i64::from(c.index)))
+    .bind(r.status.as_str())
+    .bind(micros(r.created_at))
+    .bind(r.progress)
+    .bind(r.cancel_requested)
+    .bind(i64::from(r.attempt))
+    .bind(i64::from(job.max_attempts))
+    .bind(to_json(job.payload.json())?)
+    .bind(View::json(r)?)
+    .bind(to_json(&r.solver)?)
+    .bind(to_json(&r.previous_attempts)?)
+    .bind(r.idempotency.as_ref().map(|t| t.key.clone()))
+    .bind(r.idempotency.as_ref().map(|t| t.body_sha256.clone()))
+    .bind(to_i64(job.max_running))
+    .execute(&mut *tx)
+    .await;
+    match inserted {
+        Ok(_) => Ok(()),
+        Err(e) if is_unique_violation(&e) => Err(StoreError::Duplicate(r.id)),
+        Err(e) => Err(unavailable(e)),
+    }
+}
+
+fn campaign_record(row: &SqliteRow) -> Result<CampaignRecord, StoreError> {
+    CampaignRow {
+        id: uuid(&row.try_get::<String, _>("id").map_err(unavailable)?)?,
+        tenant: row.try_get("tenant").map_err(unavailable)?,
+        kind: row.try_get("kind").map_err(unavailable)?,
+        created_at: from_micros(row.try_get("created_at").map_err(unavailable)?)?,
+        records: row.try_get("records").map_err(unavailable)?,
+        cancel_requested: row.try_get("cancel_requested").map_err(unavailable)?,
+        document: row.try_get("document").map_err(unavailable)?,
+    }
+    .into_record()
+}
+
+/// How the campaign's records stand (`conn`: a reader or the open transaction).
+async fn campaign_tally(conn: &mut SqliteConnection, id: CampaignId) -> Result<CampaignTally, StoreError> {
+    let rows = sqlx::query(
+        "SELECT status, count(*) AS n, COALESCE(sum(progress), 0.0) AS progress, min(started_at) AS first_started, \
+         max(finished_at) AS last_finished FROM jobs WHERE campaign_id = ? GROUP BY status",
+    )
+    .bind(id.to_string())
+    .fetch_all(&mut *conn)
+    .await
+    .map_err(unavailable)?;
+    let groups = rows
+        .iter()
+        .map(|row| {
+            Ok(TallyGroup {
+                status: row.try_get("status").map_err(unavailable)?,
+                count: row.try_get("n").map_err(unavailable)?,
+                progress: row.try_get("progress").map_err(unavailable)?,
+                first_started_at: opt_time(row, "first_started")?,
+                last_finished_at: opt_time(row, "last_finished")?,
+            })
+        })
+        .collect::<Result<Vec<_>, StoreError>>()?;
+    tally(groups)
+}
+
 /// Deletes a job, its chunks and records its tombstone, inside `tx`.
 async fn drop_job(tx: &mut SqliteConnection, id: JobId, now: i64) -> Result<(), StoreError> {
     let text = id.to_string();
@@ -311,18 +385,22 @@ impl Store for SqliteStore {
                 return Ok(Inserted::Existing(Box::new(record(&row)?)));
             }
         }
-        let queued: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs WHERE status = 'queued'")
-            .fetch_one(&mut *tx)
-            .await
-            .map_err(unavailable)?;
+        // Campaign records are bounded by their campaign's limits, not by the shared queue.
+        let queued: i64 =
+            sqlx::query_scalar("SELECT count(*) FROM jobs WHERE status = 'queued' AND campaign_id IS NULL")
+                .fetch_one(&mut *tx)
+                .await
+                .map_err(unavailable)?;
         if queued as u64 >= admit.queue_capacity {
             return Ok(Inserted::QueueFull { queued: queued as u64 });
         }
-        let tenant_queued: i64 = sqlx::query_scalar("SELECT count(*) FROM jobs WHERE tenant = ? AND status = 'queued'")
-            .bind(&r.tenant)
-            .fetch_one(&mut *tx)
-            .await
-            .map_err(unavailable)?;
+        let tenant_queued: i64 = sqlx::query_scalar(
+            "SELECT count(*) FROM jobs WHERE tenant = ? AND status = 'queued' AND campaign_id IS NULL",
+        )
+        .bind(&r.tenant)
+        .fetch_one(&mut *tx)
+        .await
+        .map_err(unavailable)?;
         if tenant_queued.max(0) as u64 >= admit.tenant_max_queued {
             return Ok(Inserted::TenantQuotaFull { queued: tenant_queued.max(0) as u64 });
         }
@@ -334,36 +412,7 @@ impl Store for SqliteStore {
         if taken.is_some() {
             return Err(StoreError::Duplicate(r.id));
         }
-        let inserted = sqlx::query(
-            "INSERT INTO jobs (id, kind, tenant, campaign_id, campaign_index, status, created_at, progress, \
-             cancel_requested, attempt, max_attempts, payload, view, solver, previous_attempts, idempotency_key, \
-             idempotency_sha256, max_running) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(r.id.to_string())
-        .bind(&r.kind)
-        .bind(&r.tenant)
-        .bind(r.campaign.as_ref().map(|c| c.id.to_string()))
-        .bind(r.campaign.as_ref().map(|c| i64::from(c.index)))
-        .bind(r.status.as_str())
-        .bind(micros(r.created_at))
-        .bind(r.progress)
-        .bind(r.cancel_requested)
-        .bind(i64::from(r.attempt))
-        .bind(i64::from(job.max_attempts))
-        .bind(to_json(job.payload.json())?)
-        .bind(View::json(r)?)
-        .bind(to_json(&r.solver)?)
-        .bind(to_json(&r.previous_attempts)?)
-        .bind(r.idempotency.as_ref().map(|t| t.key.clone()))
-        .bind(r.idempotency.as_ref().map(|t| t.body_sha256.clone()))
-        .bind(to_i64(job.max_running))
-        .execute(&mut *tx)
-        .await;
-        match inserted {
-            Ok(_) => {}
-            Err(e) if is_unique_violation(&e) => return Err(StoreError::Duplicate(r.id)),
-            Err(e) => return Err(unavailable(e)),
-        }
+        insert_job(&mut tx, &job).await?;
         tx.commit().await.map_err(unavailable)?;
         self.hub.job_queued();
         Ok(Inserted::New)
@@ -794,17 +843,20 @@ impl Store for SqliteStore {
     async fn expire(&self, retention: &Retention) -> Result<u64, StoreError> {
         let mut deleted = 0u64;
         loop {
-            let totals = sqlx::query("SELECT count(*) AS jobs, COALESCE(sum(bytes), 0) AS bytes FROM jobs")
-                .fetch_one(&self.reader)
-                .await
-                .map_err(unavailable)?;
+            // Campaign records go with their campaign: retention neither counts nor deletes them.
+            let totals = sqlx::query(
+                "SELECT count(*) AS jobs, COALESCE(sum(bytes), 0) AS bytes FROM jobs WHERE campaign_id IS NULL",
+            )
+            .fetch_one(&self.reader)
+            .await
+            .map_err(unavailable)?;
             let (mut jobs, mut bytes) = (
                 totals.try_get::<i64, _>("jobs").map_err(unavailable)?.max(0) as u64,
                 totals.try_get::<i64, _>("bytes").map_err(unavailable)?.max(0) as u64,
             );
             let oldest = sqlx::query(
-                "SELECT id, finished_at, bytes FROM jobs WHERE finished_at IS NOT NULL AND status IN \
-                 ('succeeded', 'failed', 'cancelled') ORDER BY finished_at, id LIMIT ?",
+                "SELECT id, finished_at, bytes FROM jobs WHERE finished_at IS NOT NULL AND campaign_id IS NULL AND \
+                 status IN ('succeeded', 'failed', 'cancelled') ORDER BY finished_at, id LIMIT ?",
             )
             .bind(i64::from(retention.batch.max(1)))
             .fetch_all(&self.reader)
@@ -914,6 +966,178 @@ impl Store for SqliteStore {
         .await
         .map_err(unavailable)?;
         row.as_ref().map(key_record).transpose()
+    }
+
+    async fn insert_campaign(&self, campaign: &CampaignRecord, records: Vec<NewJobRow>) -> Result<(), StoreError> {
+        let mut tx = self.begin().await?;
+        let taken: Option<i64> = sqlx::query_scalar("SELECT 1 FROM tombstones WHERE id = ?")
+            .bind(campaign.id.to_string())
+            .fetch_optional(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        if taken.is_some() {
+            return Err(StoreError::Duplicate(campaign.id));
+        }
+        let inserted =
+            sqlx::query(concat!("INSERT INTO campaigns (", campaign_columns!(), ") VALUES (?, ?, ?, ?, ?, ?, ?)"))
+                .bind(campaign.id.to_string())
+                .bind(&campaign.tenant)
+                .bind(&campaign.kind)
+                .bind(micros(campaign.created_at))
+                .bind(i64::from(campaign.records))
+                .bind(campaign.cancel_requested)
+                .bind(to_json(&campaign.document)?)
+                .execute(&mut *tx)
+                .await;
+        match inserted {
+            Ok(_) => {}
+            Err(e) if is_unique_violation(&e) => return Err(StoreError::Duplicate(campaign.id)),
+            Err(e) => return Err(unavailable(e)),
+        }
+        for row in &records {
+            insert_job(&mut tx, row).await?;
+        }
+        tx.commit().await.map_err(unavailable)?;
+        self.hub.job_queued();
+        Ok(())
+    }
+
+    async fn campaign(&self, id: CampaignId) -> Result<(CampaignRecord, CampaignTally), StoreError> {
+        let mut conn = self.reader.acquire().await.map_err(unavailable)?;
+        let row = sqlx::query(concat!("SELECT ", campaign_columns!(), " FROM campaigns WHERE id = ?"))
+            .bind(id.to_string())
+            .fetch_optional(&mut *conn)
+            .await
+            .map_err(unavailable)?;
+        let Some(row) = row else {
+            let gone: Option<i64> = sqlx::query_scalar("SELECT 1 FROM tombstones WHERE id = ?")
+                .bind(id.to_string())
+                .fetch_optional(&mut *conn)
+                .await
+                .map_err(unavailable)?;
+            return Err(if gone.is_some() { StoreError::CampaignGone(id) } else { StoreError::NoCampaign(id) });
+        };
+        let campaign = campaign_record(&row)?;
+        Ok((campaign, campaign_tally(&mut conn, id).await?))
+    }
+
+    async fn list_campaigns(&self, query: &CampaignQuery) -> Result<CampaignPage, StoreError> {
+        let limit = query.limit.min(10_000);
+        let mut conn = self.reader.acquire().await.map_err(unavailable)?;
+        let rows = sqlx::query(concat!(
+            "SELECT ",
+            campaign_columns!(),
+            " FROM campaigns WHERE (?1 IS NULL OR id < ?1) AND (?3 IS NULL OR tenant = ?3) ORDER BY id DESC LIMIT ?2"
+        ))
+        .bind(query.cursor.map(|c| c.to_string()))
+        .bind(limit as i64 + 1)
+        .bind(query.tenant.as_deref())
+        .fetch_all(&mut *conn)
+        .await
+        .map_err(unavailable)?;
+        let more = rows.len() > limit;
+        let mut campaigns = Vec::new();
+        for row in rows.iter().take(limit) {
+            let campaign = campaign_record(row)?;
+            let tally = campaign_tally(&mut conn, campaign.id).await?;
+            campaigns.push((campaign, tally));
+        }
+        let next_cursor = if more { campaigns.last().map(|(c, _)| c.id) } else { None };
+        Ok(CampaignPage { campaigns, next_cursor })
+    }
+
+    async fn campaign_records(&self, id: CampaignId, from: u32, limit: u32) -> Result<Vec<JobRecord>, StoreError> {
+        self.campaign(id).await?;
+        let rows = sqlx::query(concat!(
+            "SELECT ",
+            job_columns!(),
+            " FROM jobs WHERE campaign_id = ? AND campaign_index >= ? ORDER BY campaign_index LIMIT ?"
+        ))
+        .bind(id.to_string())
+        .bind(i64::from(from))
+        .bind(i64::from(limit))
+        .fetch_all(&self.reader)
+        .await
+        .map_err(unavailable)?;
+        rows.iter().map(record).collect()
+    }
+
+    async fn cancel_campaign(&self, id: CampaignId) -> Result<CampaignCancel, StoreError> {
+        let mut tx = self.begin().await?;
+        let tenant: Option<String> = sqlx::query_scalar("SELECT tenant FROM campaigns WHERE id = ?")
+            .bind(id.to_string())
+            .fetch_optional(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        if tenant.is_none() {
+            drop(tx);
+            return Err(self.campaign(id).await.err().unwrap_or(StoreError::NoCampaign(id)));
+        }
+        let rows = sqlx::query("SELECT id, status, cancel_requested FROM jobs WHERE campaign_id = ?")
+            .bind(id.to_string())
+            .fetch_all(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        let mut records = Vec::with_capacity(rows.len());
+        for row in &rows {
+            let job = uuid(&row.try_get::<String, _>("id").map_err(unavailable)?)?;
+            let status = super::sql::parse_status(&row.try_get::<String, _>("status").map_err(unavailable)?)?;
+            let asked: bool = row.try_get("cancel_requested").map_err(unavailable)?;
+            records.push((job, status, asked));
+        }
+        let now = micros(now_micros());
+        if records.iter().all(|(_, status, _)| status.is_terminal()) {
+            for (job, _, _) in &records {
+                drop_job(&mut tx, *job, now).await?;
+            }
+            sqlx::query("INSERT OR REPLACE INTO tombstones (id, deleted_at, tenant) SELECT id, ?, tenant FROM campaigns WHERE id = ?")
+                .bind(now)
+                .bind(id.to_string())
+                .execute(&mut *tx)
+                .await
+                .map_err(unavailable)?;
+            sqlx::query("DELETE FROM campaigns WHERE id = ?")
+                .bind(id.to_string())
+                .execute(&mut *tx)
+                .await
+                .map_err(unavailable)?;
+            tx.commit().await.map_err(unavailable)?;
+            self.wake(records.iter().map(|(job, _, _)| *job));
+            return Ok(CampaignCancel::Deleted);
+        }
+        sqlx::query("UPDATE campaigns SET cancel_requested = 1 WHERE id = ?")
+            .bind(id.to_string())
+            .execute(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        let end = to_json(&super::SeriesEnd::Cancelled { samples: 0 })?;
+        let cancelled = sqlx::query(
+            "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, finished_at = ?, series_end = ? \
+             WHERE campaign_id = ? AND status = 'queued'",
+        )
+        .bind(now)
+        .bind(end)
+        .bind(id.to_string())
+        .execute(&mut *tx)
+        .await
+        .map_err(unavailable)?
+        .rows_affected();
+        let stopping: Vec<JobId> = records
+            .iter()
+            .filter(|(_, status, asked)| *status == JobStatus::Running && !asked)
+            .map(|(job, _, _)| *job)
+            .collect();
+        sqlx::query("UPDATE jobs SET cancel_requested = 1 WHERE campaign_id = ? AND status = 'running'")
+            .bind(id.to_string())
+            .execute(&mut *tx)
+            .await
+            .map_err(unavailable)?;
+        tx.commit().await.map_err(unavailable)?;
+        for job in &stopping {
+            self.hub.cancel_requested(*job);
+        }
+        self.wake(records.iter().map(|(job, _, _)| *job));
+        Ok(CampaignCancel::Stopping { cancelled, stopping: stopping.len() as u64 })
     }
 }
 

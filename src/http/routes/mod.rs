@@ -1,6 +1,7 @@
 //! Handlers, one file per resource: parse, call, map errors.
 
 pub mod analysis;
+pub mod campaigns;
 pub mod catalog;
 pub mod keys;
 pub mod ops;

@@ -4,7 +4,7 @@ use crate::auth::Principal;
 use crate::http::auth::visible_job;
 use crate::http::error::ApiError;
 use crate::http::events::{follow_events, last_possible_event_id};
-use crate::http::extract::{JsonBody, Params, QueryParams, parse_job_id};
+use crate::http::extract::{JsonBody, Params, QueryParams, page, page_expects, parse_job_id};
 use crate::http::problem::Problem;
 use crate::http::series::{
     CsvEncoder, Encoder, NdjsonEncoder, Selection, SeriesFormat, WavEncoder, channel_body, follow, write_json_document,
@@ -26,9 +26,6 @@ use utoipa::IntoParams;
 
 /// Longest accepted `Idempotency-Key`.
 const MAX_IDEMPOTENCY_KEY: usize = 255;
-/// Default and largest page size of the listing.
-const DEFAULT_PAGE: usize = 20;
-const MAX_PAGE: usize = 100;
 
 fn idempotency_tag(headers: &HeaderMap, request: &SimulationRequest) -> Result<Option<IdempotencyTag>, ApiError> {
     let Some(value) = headers.get("idempotency-key") else { return Ok(None) };
@@ -56,6 +53,33 @@ fn accepted(record: &crate::store::JobRecord, replayed: bool) -> Response {
         response.headers_mut().insert("idempotent-replayed", HeaderValue::from_static("true"));
     }
     response
+}
+
+/// The job of a normalised simulation, submitted by `principal` (no idempotency key, no campaign).
+pub(crate) fn simulation_job(
+    simulation: crate::sim::Simulation,
+    app: &AppState,
+    principal: &Principal,
+) -> Result<NewJob<SimulationJob>, ApiError> {
+    let config = &simulation.config;
+    let plan = SeriesPlan {
+        channels: config.output.channels.iter().map(|c| c.name().to_string()).collect(),
+        units: config.output.channels.iter().map(|c| c.unit().to_string()).collect(),
+        sample_rate_hz: config.output.sample_rate_hz,
+        total_samples: config.timing.output_samples,
+    };
+    let internal = |e: serde_json::Error| ApiError::Internal(e.to_string());
+    Ok(NewJob {
+        request: serde_json::to_value(&simulation.request).map_err(internal)?,
+        fault_frequencies: config.fault_frequencies_json().map_err(internal)?,
+        plan,
+        run: serde_json::to_value(&simulation.plan).map_err(internal)?,
+        idempotency: None,
+        tenant: principal.tenant.clone(),
+        quota: principal.job_quota(),
+        campaign: None,
+        data: SimulationJob { request: simulation.request, chunk_samples: app.config().jobs.chunk_samples },
+    })
 }
 
 /// Validates a simulation request and queues it.
@@ -104,25 +128,8 @@ pub async fn create_simulation(
             Some(hit) => ApiError::OverLimit { errors, limit_name: hit.name, limit: hit.value },
             None => ApiError::Validation(errors),
         })?;
-    let config = &simulation.config;
-    let plan = SeriesPlan {
-        channels: config.output.channels.iter().map(|c| c.name().to_string()).collect(),
-        units: config.output.channels.iter().map(|c| c.unit().to_string()).collect(),
-        sample_rate_hz: config.output.sample_rate_hz,
-        total_samples: config.timing.output_samples,
-    };
-    let internal = |e: serde_json::Error| ApiError::Internal(e.to_string());
-    let job = NewJob {
-        request: serde_json::to_value(&simulation.request).map_err(internal)?,
-        fault_frequencies: config.fault_frequencies_json().map_err(internal)?,
-        plan,
-        run: serde_json::to_value(&simulation.plan).map_err(internal)?,
-        idempotency: tag,
-        tenant: principal.tenant.clone(),
-        quota: principal.job_quota(),
-        campaign: None,
-        data: SimulationJob { request: simulation.request, chunk_samples: app.config().jobs.chunk_samples },
-    };
+    let mut job = simulation_job(simulation, &app, &principal)?;
+    job.idempotency = tag;
     match app.queue().submit(job).await.map_err(|e| ApiError::from_submit(e, retry_after_s))? {
         Submitted::Created(record) => {
             tracing::info!(target: "audit", action = "create", tenant = %principal.tenant, key = principal.key_label(),
@@ -148,7 +155,7 @@ pub struct ListParams {
 
 impl QueryParams for ListParams {
     fn expects(name: &str) -> Option<String> {
-        (name == "limit").then(|| format!("an integer in 1..={MAX_PAGE}"))
+        page_expects(name)
     }
 }
 
@@ -167,22 +174,7 @@ pub async fn list_simulations(
     principal: Principal,
     Params(params): Params<ListParams>,
 ) -> Result<Json<SimulationList>, ApiError> {
-    let limit = params.limit.unwrap_or(DEFAULT_PAGE);
-    if !(1..=MAX_PAGE).contains(&limit) {
-        return Err(ApiError::Validation(vec![FieldError {
-            pointer: "/limit".into(),
-            message: format!("limit must be an integer in 1..={MAX_PAGE}; got {limit}"),
-        }]));
-    }
-    let cursor = match params.cursor.as_deref() {
-        None => None,
-        Some(text) => Some(parse_job_id(text).map_err(|_| {
-            ApiError::Validation(vec![FieldError {
-                pointer: "/cursor".into(),
-                message: format!("{text:?} is not a cursor: pass the next_cursor of a previous page"),
-            }])
-        })?),
-    };
+    let (limit, cursor) = page(params.limit, params.cursor.as_deref())?;
     let query = ListQuery { limit, cursor, status: params.status, tenant: principal.tenant_filter() };
     let page = app.store().list(&query).await?;
     Ok(Json(SimulationList {
