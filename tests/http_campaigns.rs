@@ -145,7 +145,59 @@ async fn a_sweep_runs_end_to_end_and_its_manifest_labels_every_record() {
     }
     let (_, list) = get_json(&server, "/v1/campaigns").await;
     assert_eq!(list["items"][0]["id"].as_str(), Some(id.as_str()));
+
+    // The dataset: one float32 array per channel (records x samples) and the manifest's labels.
+    let bytes = dataset(&server, &id).await;
+    let arrays = common::npz::read(&bytes);
+    let names: Vec<&str> = arrays.iter().map(|a| a.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "accel_y",
+            "index",
+            "seed",
+            "status",
+            "fault_location",
+            "samples",
+            "fault_size_mm",
+            "shaft_speed_rpm",
+            "radial_load_n",
+            "ftf_hz",
+            "bsf_hz",
+            "bpfo_hz",
+            "bpfi_hz"
+        ]
+    );
+    let array = |name: &str| arrays.iter().find(|a| a.name == name).unwrap();
+    assert_eq!(array("accel_y").shape, [6, 1280], "6 records of 0.05 s at 25.6 kHz");
+    let signals = array("accel_y").f32();
+    for (i, row) in rows.iter().enumerate() {
+        let url = server.url(&format!("/v1/simulations/{}/series?format=json", row["id"].as_str().unwrap()));
+        let doc: Value = server.client.get(url).send().await.unwrap().json().await.unwrap();
+        let series: Vec<f32> = doc["samples"]["accel_y"].as_array().unwrap().iter().map(|v| f(v) as f32).collect();
+        assert_eq!(signals[i * 1280..(i + 1) * 1280], series[..], "record {i}'s row is its signal");
+    }
+    assert_eq!(array("index").i64(), (0..6).collect::<Vec<i64>>());
+    assert_eq!(array("samples").i64(), [1280; 6]);
+    assert_eq!(array("status").strings(), ["succeeded"; 6]);
+    assert_eq!(array("fault_location").strings(), ["outer"; 6]);
+    let manifest_seeds: Vec<u64> = rows.iter().map(|r| r["seed"].as_u64().unwrap()).collect();
+    assert_eq!(array("seed").u64(), manifest_seeds);
+    assert_eq!(array("fault_size_mm").f64(), [0.1, 0.1, 0.1, 0.3, 0.3, 0.3]);
+    assert_eq!(array("shaft_speed_rpm").f64(), [1200.0, 1800.0, 2400.0, 1200.0, 1800.0, 2400.0]);
+    for (i, bpfo) in array("bpfo_hz").f64().iter().enumerate() {
+        assert!((bpfo - f(&rows[i]["bpfo_hz"])).abs() <= 1e-12 * bpfo);
+    }
+    assert_eq!(dataset(&server, &id).await, bytes, "read again, the same bytes");
     server.shutdown().await;
+}
+
+/// The campaign's `.npz`, whole.
+async fn dataset(server: &TestServer, id: &str) -> Vec<u8> {
+    let r = server.client.get(server.url(&format!("/v1/campaigns/{id}/dataset?format=npz"))).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "application/x-npz");
+    r.bytes().await.unwrap().to_vec()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -159,10 +211,13 @@ async fn the_same_campaign_and_seed_give_the_same_signals_and_another_seed_does_
     };
     let mut signals = Vec::new();
     let mut seeds = Vec::new();
+    let mut datasets = Vec::new();
     for seed in [3, 3, 4] {
         let (code, c, _) = post_campaign(&server, &small(seed)).await;
         assert_eq!(code, 202, "{c}");
         let id = c["id"].as_str().unwrap();
+        // The dataset streams while the records run, and ends with the campaign.
+        datasets.push(dataset(&server, id).await);
         assert_eq!(wait_campaign(&server, id).await["status"], "succeeded");
         let (_, manifest) = get_json(&server, &format!("/v1/campaigns/{id}/manifest")).await;
         let mut these = Vec::new();
@@ -175,6 +230,8 @@ async fn the_same_campaign_and_seed_give_the_same_signals_and_another_seed_does_
         signals.push(these);
     }
     assert_eq!(signals[0], signals[1], "same campaign, same seed: the same samples");
+    assert_eq!(datasets[0], datasets[1], "same campaign, same seed: the same .npz, byte for byte");
+    assert_ne!(datasets[0], datasets[2]);
     assert_eq!(seeds[..2], seeds[2..4]);
     // Records whose parameters agree still differ: each has its own seed, so its own noise.
     assert_ne!(seeds[0], seeds[1]);
@@ -274,6 +331,15 @@ async fn a_life_runs_to_failure_and_its_remaining_life_counts_down() {
     // A 0.8 mm spall shakes the housing harder than the 6 um defect the life starts from.
     let rms = |r: &Value| f(&r["accel_y.rms_m_s2"]);
     assert!(rms(&rows[rows.len() - 1]) > rms(&rows[0]), "{} vs {}", rms(&rows[rows.len() - 1]), rms(&rows[0]));
+    let arrays = common::npz::read(&dataset(&server, id).await);
+    let array = |name: &str| arrays.iter().find(|a| a.name == name).unwrap_or_else(|| panic!("no {name}"));
+    // (The manifest was read without serde_json's float_roundtrip: within an ulp or two.)
+    for name in ["time_h", "rul_h"] {
+        for (npz, row) in array(name).f64().iter().zip(rows) {
+            assert!((npz - f(&row[name])).abs() <= 1e-15 * npz.abs().max(1.0), "{name}: {npz} vs {}", row[name]);
+        }
+    }
+    assert_eq!(array("accel_y").shape, [rows.len(), 1280]);
     server.shutdown().await;
 }
 
@@ -300,6 +366,10 @@ async fn a_campaign_is_cancelled_then_deleted_with_its_records() {
     let done = wait_campaign(&server, id).await;
     assert_eq!((done["status"].as_str(), done["counts"]["cancelled"].as_u64()), (Some("cancelled"), Some(3)));
     gate.store(true, Ordering::Relaxed);
+    // Cancelled records are NaN rows of the dataset; their labels say why.
+    let arrays = common::npz::read(&dataset(&server, id).await);
+    assert!(arrays[0].f32().iter().all(|v| v.is_nan()), "{}", arrays[0].name);
+    assert_eq!(arrays.iter().find(|a| a.name == "status").unwrap().strings(), ["cancelled"; 3]);
     let r = server.client.delete(server.url(&format!("/v1/campaigns/{id}"))).send().await.unwrap();
     assert_eq!(r.status(), 204);
     let (code, gone) = get_json(&server, &format!("/v1/campaigns/{id}")).await;

@@ -7,6 +7,7 @@
 pub mod design;
 pub mod life;
 pub mod manifest;
+pub mod npz;
 pub mod plan;
 pub mod pointer;
 pub mod request;

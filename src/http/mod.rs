@@ -26,7 +26,7 @@ use axum::extract::DefaultBodyLimit;
 use axum::http::uri::PathAndQuery;
 use axum::http::{HeaderName, HeaderValue, Method, Uri, header};
 use axum::response::{IntoResponse, Response};
-use routes::{analysis, campaigns, catalog, keys, ops, page, plots, simulations};
+use routes::{analysis, campaigns, catalog, dataset, keys, ops, page, plots, simulations};
 use std::sync::OnceLock;
 use tower::ServiceExt;
 use tower_http::compression::CompressionLayer;
@@ -59,7 +59,7 @@ use utoipa_axum::routes;
     ),
     // SeriesFormat and PlotKind are referenced by query parameters, which utoipa does not collect on its own.
     components(schemas(Problem, crate::validation::FieldError, series::SeriesFormat, routes::plots::PlotKind,
-        routes::campaigns::ManifestFormat))
+        routes::campaigns::ManifestFormat, routes::dataset::DatasetFormat))
 )]
 struct ApiDoc;
 
@@ -73,6 +73,7 @@ fn documented_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(campaigns::create_campaign, campaigns::list_campaigns))
         .routes(routes!(campaigns::get_campaign, campaigns::delete_campaign))
         .routes(routes!(campaigns::get_manifest))
+        .routes(routes!(dataset::get_dataset))
         .routes(routes!(analysis::get_spectrum))
         .routes(routes!(plots::get_plot))
         .routes(routes!(analysis::create_analysis))

@@ -288,6 +288,8 @@ pub struct CampaignLinks {
     pub self_: String,
     /// One row per record: ids, axis values, labels, fault frequencies, indicators (`?format=json|csv`).
     pub manifest: String,
+    /// The signals and labels as a NumPy `.npz`, streamed as records finish.
+    pub dataset: String,
 }
 
 /// A campaign: its status, record counts, progress, the request with its defaults filled in, and links.
@@ -387,7 +389,11 @@ impl CampaignStatus {
             internal_steps: document.internal_steps,
             output_samples: document.output_samples,
             failure_h: document.failure_h,
-            links: CampaignLinks { manifest: format!("{base}/manifest"), self_: base },
+            links: CampaignLinks {
+                manifest: format!("{base}/manifest"),
+                dataset: format!("{base}/dataset"),
+                self_: base,
+            },
         }
     }
 }

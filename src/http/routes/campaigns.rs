@@ -22,7 +22,7 @@ use utoipa::{IntoParams, ToSchema};
 /// Records read from the store per query while building a manifest.
 const RECORDS_PER_READ: u32 = 1000;
 
-fn parse_campaign_id(text: &str) -> Result<CampaignId, ApiError> {
+pub(crate) fn parse_campaign_id(text: &str) -> Result<CampaignId, ApiError> {
     CampaignId::parse_str(text).map_err(|_| {
         ApiError::InvalidParameter(FieldError {
             pointer: "/id".into(),
@@ -32,7 +32,7 @@ fn parse_campaign_id(text: &str) -> Result<CampaignId, ApiError> {
 }
 
 /// The campaign `id` as `principal` may see it: another tenant's, live or deleted, is `404`.
-async fn visible_campaign(
+pub(crate) async fn visible_campaign(
     app: &AppState,
     principal: &Principal,
     id: CampaignId,
@@ -48,7 +48,21 @@ async fn visible_campaign(
     }
 }
 
-fn document(campaign: &CampaignRecord) -> Result<CampaignDocument, ApiError> {
+/// Every record of the campaign, in index order.
+pub(crate) async fn all_records(app: &AppState, campaign: &CampaignRecord) -> Result<Vec<JobRecord>, ApiError> {
+    let mut records: Vec<JobRecord> = Vec::with_capacity(campaign.records as usize);
+    loop {
+        let from = records.len() as u32;
+        let page = app.store().campaign_records(campaign.id, from, RECORDS_PER_READ).await?;
+        let done = (page.len() as u32) < RECORDS_PER_READ;
+        records.extend(page);
+        if done {
+            return Ok(records);
+        }
+    }
+}
+
+pub(crate) fn document(campaign: &CampaignRecord) -> Result<CampaignDocument, ApiError> {
     serde_json::from_value(campaign.document.clone())
         .map_err(|e| ApiError::Internal(format!("campaign {} does not decode: {e}", campaign.id)))
 }
@@ -282,16 +296,7 @@ pub async fn get_manifest(
     let id = parse_campaign_id(&id)?;
     let (campaign, _) = visible_campaign(&app, &principal, id).await?;
     let document = document(&campaign)?;
-    let mut records: Vec<JobRecord> = Vec::with_capacity(campaign.records as usize);
-    loop {
-        let from = records.len() as u32;
-        let page = app.store().campaign_records(id, from, RECORDS_PER_READ).await?;
-        let done = (page.len() as u32) < RECORDS_PER_READ;
-        records.extend(page);
-        if done {
-            break;
-        }
-    }
+    let records = all_records(&app, &campaign).await?;
     let table = manifest(&document, &records);
     Ok(match params.format.unwrap_or_default() {
         ManifestFormat::Json => {

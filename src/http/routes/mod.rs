@@ -3,6 +3,7 @@
 pub mod analysis;
 pub mod campaigns;
 pub mod catalog;
+pub mod dataset;
 pub mod keys;
 pub mod ops;
 pub mod page;
