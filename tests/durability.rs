@@ -1,7 +1,8 @@
 //! Accepted work survives the process, against the real binary: `kill -9` mid-job on SQLite and a
 //! restart on the same file; two replicas on one PostgreSQL (a job posted to A streamed live from B, A
 //! killed mid-job and B finishing it, a cancel through B stopping a job on A); 200 short jobs through two
-//! replicas, each run exactly once. The PostgreSQL tests need `SPALL_TEST_DATABASE_URL` (see
+//! replicas, each run exactly once; a campaign killed mid-way on SQLite that finishes after the restart
+//! with every record once. The PostgreSQL tests need `SPALL_TEST_DATABASE_URL` (see
 //! `tests/common/stores.rs`).
 
 mod common;
@@ -109,6 +110,68 @@ async fn kill_9_on_sqlite_loses_nothing_accepted_and_the_running_job_finishes_ex
          attempts; {} samples, 0 lost or repeated",
         samples.len()
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_campaign_killed_mid_way_finishes_after_the_restart_with_every_record_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let env = vec![
+        ("SPALL_STORE__PATH", dir.path().join("spall.db").display().to_string()),
+        ("SPALL_JOBS__WORKERS", "1".to_string()),
+        ("SPALL_STORE__INSTANCE_NAME", "durability-campaign".to_string()),
+    ];
+    let client = reqwest::Client::new();
+    let first = Binary::start(&env);
+    let body = json!({"kind": "sweep",
+        "base": {"preset": "zheng2024-outer-2100", "output": {"duration_s": 2.0, "channels": ["accel_y"]}},
+        "axes": [{"pointer": "/operating/shaft_speed_rpm", "values": [1500, 1800, 2100, 2400]}],
+        "seed": 5});
+    let r = client.post(first.url("/v1/campaigns")).json(&body).send().await.unwrap();
+    assert_eq!(r.status(), 202);
+    let campaign = r.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_string();
+    let manifest = |server: &Binary| {
+        let url = server.url(&format!("/v1/campaigns/{campaign}/manifest"));
+        let client = client.clone();
+        async move { client.get(url).send().await.unwrap().json::<Value>().await.unwrap() }
+    };
+    let ids: Vec<String> = manifest(&first).await["records"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["id"].as_str().unwrap().to_string())
+        .collect();
+    // One worker takes the records in order: kill while the second one runs.
+    wait_for(&client, &first, &ids[0], Duration::from_secs(120), |s| s["status"] == "succeeded").await;
+    wait_for(&client, &first, &ids[1], Duration::from_secs(60), |s| s["progress"].as_f64().unwrap_or(0.0) > 0.2).await;
+    first.kill9();
+
+    let second = Binary::start(&env);
+    let deadline = Instant::now() + Duration::from_secs(240);
+    let done = loop {
+        let s: Value =
+            client.get(second.url(&format!("/v1/campaigns/{campaign}"))).send().await.unwrap().json().await.unwrap();
+        if s["status"] != "running" && s["status"] != "queued" {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "the campaign never finished: {s}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert_eq!((done["status"].as_str(), done["counts"]["succeeded"].as_u64()), (Some("succeeded"), Some(4)), "{done}");
+    let rows = manifest(&second).await["records"].as_array().unwrap().clone();
+    assert_eq!(rows.iter().map(|r| r["id"].as_str().unwrap().to_string()).collect::<Vec<_>>(), ids, "the same records");
+    for (i, id) in ids.iter().enumerate() {
+        let s = status(&client, &second, id).await;
+        // Only the record the kill interrupted ran twice; its first attempt is named as lost.
+        let attempts = if i == 1 { 2 } else { 1 };
+        assert_eq!(s["attempt"], attempts, "record {i}: {s}");
+        if i == 1 {
+            assert_eq!(s["previous_attempts"][0]["ended"], "instance_lost");
+        }
+        let (samples, end) = series(&client, &second, id).await;
+        assert_eq!(samples.len() as u64, planned_samples(&s), "record {i}: no sample missing or repeated");
+        assert_eq!(end["samples"].as_u64(), Some(samples.len() as u64));
+    }
+    assert!(second.terminate(), "a clean exit after the restart");
 }
 
 /// Replica environment on one PostgreSQL schema, with a short lease so that rescue is quick to test.
