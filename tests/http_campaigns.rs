@@ -105,6 +105,7 @@ async fn a_sweep_runs_end_to_end_and_its_manifest_labels_every_record() {
             assert!((f(&row[key]) - f(&kin["frequencies"][key])).abs() < 1e-9, "{key}: {row} vs {kin}");
         }
         assert!(f(&row["accel_y.rms_m_s2"]) > 0.0 && f(&row["accel_y.kurtosis"]) > 0.0, "{row}");
+        assert!(f(&row["accel_y.envelope_bpfo_m2_s4"]) > 0.0, "{row}");
         seeds.push(row["seed"].as_u64().unwrap());
         // Each record is an ordinary simulation that knows its campaign.
         let (code, record) = get_json(&server, &format!("/v1/simulations/{}", row["id"].as_str().unwrap())).await;
@@ -329,8 +330,15 @@ async fn a_life_runs_to_failure_and_its_remaining_life_counts_down() {
     assert!(sizes[sizes.len() - 1] >= 0.8 * (1.0 - 1e-9), "the last snapshot is at the failure size: {sizes:?}");
     assert!(f(&rows[rows.len() - 1]["time_h"]) >= failure_h && failure_h > f(&rows[rows.len() - 2]["time_h"]));
     // A 0.8 mm spall shakes the housing harder than the 6 um defect the life starts from.
-    let rms = |r: &Value| f(&r["accel_y.rms_m_s2"]);
-    assert!(rms(&rows[rows.len() - 1]) > rms(&rows[0]), "{} vs {}", rms(&rows[rows.len() - 1]), rms(&rows[0]));
+    let last = &rows[rows.len() - 1];
+    for indicator in ["accel_y.rms_m_s2", "accel_y.envelope_bpfo_m2_s4"] {
+        assert!(
+            f(&last[indicator]) > f(&rows[0][indicator]),
+            "{indicator}: {} vs {}",
+            last[indicator],
+            rows[0][indicator]
+        );
+    }
     let arrays = common::npz::read(&dataset(&server, id).await);
     let array = |name: &str| arrays.iter().find(|a| a.name == name).unwrap_or_else(|| panic!("no {name}"));
     // (The manifest was read without serde_json's float_roundtrip: within an ulp or two.)

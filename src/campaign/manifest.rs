@@ -4,6 +4,7 @@
 //! with the same column names.
 
 use super::plan::{CampaignDocument, RecordEntry};
+use crate::sim::Channel;
 use crate::store::JobRecord;
 use serde::Serialize;
 use serde_json::{Map, Value};
@@ -37,6 +38,13 @@ const INDICATORS: [(&str, &str, &str, bool); 4] = [
     ("peak", "peak", "largest absolute deviation from the mean", true),
     ("kurtosis", "kurtosis", "fourth standardised moment (3 for Gaussian noise)", false),
     ("crest_factor", "crest_factor", "peak over RMS", false),
+];
+
+/// The envelope lines of acceleration channels, as (summary field, column stem, what).
+const ENVELOPE_LINES: [(&str, &str, &str); 3] = [
+    ("bpfo_m2_s4", "bpfo_m2_s4", "1 x BPFO"),
+    ("bpfi_m2_s4", "bpfi_m2_s4", "1 x BPFI"),
+    ("two_bsf_m2_s4", "2bsf_m2_s4", "2 x BSF"),
 ];
 
 fn column(name: impl Into<String>, description: impl Into<String>) -> Column {
@@ -91,10 +99,20 @@ pub fn manifest(document: &CampaignDocument, records: &[JobRecord]) -> Manifest 
             }
         }
     }
-    for (name, unit) in &channels {
+    let accelerations: Vec<bool> =
+        channels.iter().map(|(name, _)| Channel::from_name(name).is_some_and(Channel::is_acceleration)).collect();
+    for ((name, unit), &acceleration) in channels.iter().zip(&accelerations) {
         for (_, stem, description, has_unit) in INDICATORS {
             let name = if has_unit { format!("{name}.{stem}_{}", unit_suffix(unit)) } else { format!("{name}.{stem}") };
             columns.push(column(name, format!("{description} of the record's signal (once succeeded)")));
+        }
+        if acceleration {
+            for (_, stem, what) in ENVELOPE_LINES {
+                columns.push(column(
+                    format!("{name}.envelope_{stem}"),
+                    format!("squared-envelope spectrum at {what} in the plan's band, (m/s^2)^2 (constant speed only)"),
+                ));
+            }
         }
     }
     let empty = RecordEntry { values: Vec::new(), seed: 0, time_h: None, rul_h: None };
@@ -126,10 +144,16 @@ pub fn manifest(document: &CampaignDocument, records: &[JobRecord]) -> Manifest 
                 row.push(entry.time_h.map_or(Value::Null, Value::from));
                 row.push(entry.rul_h.map_or(Value::Null, Value::from));
             }
-            for (name, _) in &channels {
+            for ((name, _), &acceleration) in channels.iter().zip(&accelerations) {
                 let summary = record.summary.as_ref().and_then(|s| s.get(name));
                 for (field, ..) in INDICATORS {
                     row.push(summary.and_then(|s| s.get(field)).cloned().unwrap_or(Value::Null));
+                }
+                if acceleration {
+                    let envelope = summary.and_then(|s| s.get("envelope"));
+                    for (field, ..) in ENVELOPE_LINES {
+                        row.push(envelope.and_then(|e| e.get(field)).cloned().unwrap_or(Value::Null));
+                    }
                 }
             }
             row

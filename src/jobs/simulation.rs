@@ -2,7 +2,11 @@
 //! errors as job failures that carry the solver's numbers, and the per-channel summary of the signal.
 
 use super::{Job, RunContext, RunError, RunOutcome, Work};
-use crate::signal::{SignalError, time_indicators};
+use crate::bearing::FaultFrequencies;
+use crate::signal::{
+    Band, MarkerSettings, SignalError, SpectrumPlanner, Window, marker_specs, measure_markers,
+    squared_envelope_spectrum, time_indicators,
+};
 use crate::sim::{Flow, Limits, SimError, Simulation, SimulationRequest, normalize, run};
 use crate::solver::{SolverError, SystemError};
 use crate::store::{JobFailure, SolverTotals};
@@ -89,9 +93,19 @@ pub fn simulation_work(simulation: Simulation, chunk_samples: usize) -> Work {
             "simulation finished"
         );
         let mut channels = serde_json::Map::new();
+        // The plain envelope's lines at the nominal fault frequencies mean something at a constant speed only.
+        let constant_speed = simulation.config.fault_frequency_ranges.is_none();
         for (index, channel) in simulation.config.output.channels.iter().enumerate() {
             let samples = ctx.read_channel(index)?;
-            if let Some(s) = channel_summary(&samples, channel.unit()) {
+            if let Some(mut s) = channel_summary(&samples, channel.unit()) {
+                if channel.is_acceleration() && constant_speed {
+                    s.envelope = envelope_lines(
+                        &samples,
+                        simulation.config.output.sample_rate_hz,
+                        simulation.plan.envelope_band_hz,
+                        &simulation.config.fault_frequencies,
+                    );
+                }
                 let value = serde_json::to_value(s).map_err(|e| {
                     tracing::error!(error = %e, "a channel summary does not serialise");
                     RunError::Failed(JobFailure::Internal)
@@ -164,6 +178,44 @@ pub struct ChannelSummary {
     pub kurtosis: Option<f64>,
     /// Third standardised moment; absent for a constant channel.
     pub skewness: Option<f64>,
+    /// Acceleration channels at a constant speed: the squared-envelope spectrum's lines at the
+    /// fault frequencies, in the plan's envelope band.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub envelope: Option<EnvelopeLines>,
+}
+
+/// The squared-envelope spectrum (Hann window, in the plan's band) at each fault family's fundamental:
+/// the largest bin within 2 % of it, as the spectrum endpoint's markers measure them. In (m/s^2)^2.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct EnvelopeLines {
+    /// The band demodulated (Hz).
+    pub band_hz: [f64; 2],
+    /// At 1 x BPFO ((m/s^2)^2).
+    pub bpfo_m2_s4: Option<f64>,
+    /// At 1 x BPFI ((m/s^2)^2).
+    pub bpfi_m2_s4: Option<f64>,
+    /// At 2 x BSF, a ball defect's strike rate ((m/s^2)^2).
+    pub two_bsf_m2_s4: Option<f64>,
+}
+
+/// The envelope lines of an acceleration channel; `None` when the record is too short for the band.
+pub fn envelope_lines(
+    samples: &[f64],
+    sample_rate_hz: f64,
+    band_hz: [f64; 2],
+    frequencies: &FaultFrequencies,
+) -> Option<EnvelopeLines> {
+    let mut planner = SpectrumPlanner::new();
+    let band = Band::new(band_hz[0], band_hz[1]);
+    let envelope = squared_envelope_spectrum(samples, sample_rate_hz, band, Window::Hann, None, &mut planner).ok()?;
+    let markers = measure_markers(&envelope.spectrum, &marker_specs(frequencies, 1, 0), &MarkerSettings::default());
+    let line = |label: &str| markers.iter().find(|m| m.label == label).and_then(|m| m.amplitude);
+    Some(EnvelopeLines {
+        band_hz,
+        bpfo_m2_s4: line("1xBPFO"),
+        bpfi_m2_s4: line("1xBPFI"),
+        two_bsf_m2_s4: line("1x2BSF"),
+    })
 }
 
 /// The summary of one channel from `signal`'s time-domain indicators; `None` for an empty channel.
@@ -178,6 +230,7 @@ pub fn channel_summary(samples: &[f64], unit: &str) -> Option<ChannelSummary> {
             crest_factor: Some(t.crest_factor),
             kurtosis: Some(t.kurtosis),
             skewness: Some(t.skewness),
+            envelope: None,
         }),
         // A constant channel (e.g. the fault size under the constant law) has no shape statistics.
         Err(SignalError::ConstantSignal { value }) => Some(ChannelSummary {
@@ -189,6 +242,7 @@ pub fn channel_summary(samples: &[f64], unit: &str) -> Option<ChannelSummary> {
             crest_factor: None,
             kurtosis: None,
             skewness: None,
+            envelope: None,
         }),
         Err(_) => None,
     }
@@ -256,6 +310,26 @@ mod tests {
             assert_eq!(c["unit"], "m/s^2");
             assert!(c["rms"].as_f64().unwrap() > 0.0 && c["crest_factor"].as_f64().unwrap() >= 1.0, "{c}");
         }
+    }
+
+    #[test]
+    fn envelope_lines_read_the_modulation_of_an_am_carrier_at_bpfo_and_nothing_at_bpfi() {
+        // a (1 + m cos 2 pi BPFO t) sin 2 pi 3 kHz t: its squared envelope reads 2 m a^2 at BPFO.
+        let bearing = crate::bearing::catalog::lookup("UER204").unwrap().geometry;
+        let f = FaultFrequencies::at_rpm(&bearing, 2100.0);
+        let (fs, a, m) = (25600.0, 2.0, 0.5);
+        let x: Vec<f64> = (0..25600)
+            .map(|i| {
+                let t = i as f64 / fs;
+                a * (1.0 + m * (2.0 * std::f64::consts::PI * f.bpfo_hz * t).cos())
+                    * (2.0 * std::f64::consts::PI * 3000.0 * t).sin()
+            })
+            .collect();
+        let lines = envelope_lines(&x, fs, [2000.0, 4000.0], &f).unwrap();
+        let bpfo = lines.bpfo_m2_s4.unwrap();
+        assert!((bpfo - 2.0 * m * a * a).abs() < 0.05 * 2.0 * m * a * a, "{lines:?}");
+        assert!(lines.bpfi_m2_s4.unwrap() < 1e-3 * bpfo && lines.two_bsf_m2_s4.unwrap() < 1e-3 * bpfo, "{lines:?}");
+        assert!(envelope_lines(&x[..8], fs, [2000.0, 4000.0], &f).is_none(), "too short for the band");
     }
 
     #[test]

@@ -315,6 +315,11 @@ impl Channel {
         Channel::TachV,
     ];
 
+    /// True for the ring accelerations (what an accelerometer measures; what envelope analysis reads).
+    pub fn is_acceleration(self) -> bool {
+        matches!(self, Channel::AccelX | Channel::AccelY)
+    }
+
     /// The name used in requests, streams and CSV headers.
     pub fn name(self) -> &'static str {
         match self {

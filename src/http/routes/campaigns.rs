@@ -279,7 +279,8 @@ impl QueryParams for ManifestParams {}
         (status = 200, description = "The manifest. Columns: index, id, status, seed, one per axis (named by its \
             pointer), fault_location, fault_size_mm, shaft_speed_rpm, radial_load_n, ftf_hz, bsf_hz, bpfo_hz, bpfi_hz, \
             (a life: time_h, rul_h), then per channel <channel>.rms_<unit>, <channel>.peak_<unit>, \
-            <channel>.kurtosis, <channel>.crest_factor (empty until the record succeeded).",
+            <channel>.kurtosis, <channel>.crest_factor and, for accelerations, <channel>.envelope_bpfo_m2_s4, \
+            _bpfi_m2_s4, _2bsf_m2_s4 (the squared envelope at the fault lines); empty until the record succeeded.",
             content((ManifestDocument = "application/json"), (String = "text/csv"))),
         (status = 400, description = "The id is not a UUID, or a parameter is unknown or repeated", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such campaign", body = Problem, content_type = "application/problem+json"),
