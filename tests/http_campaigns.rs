@@ -391,3 +391,52 @@ async fn a_campaign_is_cancelled_then_deleted_with_its_records() {
     assert_eq!((code, p["errors"][0]["pointer"].as_str()), (400, Some("/id")));
     server.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_presets_expand_to_a_cwru_like_set_and_an_xjtu_sy_like_life() {
+    let server = start(test_config(), sine_work(4096, None)).await;
+    let (code, list) = get_json(&server, "/v1/campaign-presets").await;
+    assert_eq!(code, 200);
+    let names: Vec<&str> = list["items"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["cwru-6205-classification", "xjtu-sy-uer204-life"]);
+    let (code, cwru, _) = post_campaign(&server, &json!({"preset": "cwru-6205-classification"})).await;
+    assert_eq!(code, 202, "{cwru}");
+    assert_eq!((cwru["kind"].as_str(), cwru["records"].as_u64()), (Some("sweep"), Some(144)));
+    let id = cwru["id"].as_str().unwrap();
+    let (_, manifest) = get_json(&server, &format!("/v1/campaigns/{id}/manifest")).await;
+    let rows = manifest["records"].as_array().unwrap();
+    for location in ["none", "outer", "inner", "ball"] {
+        let these: Vec<&Value> = rows.iter().filter(|r| r["fault_location"] == location).collect();
+        assert_eq!(these.len(), 36, "{location}");
+        let mut sizes: Vec<f64> = these.iter().map(|r| f(&r["fault_size_mm"])).collect();
+        sizes.dedup();
+        let expected: &[f64] = if location == "none" { &[0.0] } else { &[0.1778, 0.3556, 0.5334] };
+        let mut distinct = sizes.clone();
+        distinct.sort_by(f64::total_cmp);
+        distinct.dedup();
+        assert_eq!(distinct, expected, "{location}");
+    }
+    assert_eq!(rows.iter().filter(|r| r["shaft_speed_rpm"] == 1730.0).count(), 36);
+    assert!(rows.iter().all(|r| [1, 2, 3].contains(&r["seed"].as_u64().unwrap())), "the seed axis sets the seeds");
+    assert_eq!(rows[0]["bpfo_hz"].as_f64().map(|b| (b - 107.36).abs() < 0.05), Some(true), "{}", rows[0]);
+
+    let (code, life, _) = post_campaign(&server, &json!({"preset": "xjtu-sy-uer204-life", "seed": 2})).await;
+    assert_eq!(code, 202, "{life}");
+    assert_eq!((life["kind"].as_str(), life["request"]["seed"].as_u64()), (Some("life"), Some(2)));
+    assert_eq!(life["request"]["life"]["snapshot_s"], 1.28);
+    let records = life["records"].as_u64().unwrap();
+    assert!((120..=361).contains(&records), "about 4 h of minutes: {records}");
+    let failure_h = f(&life["failure_h"]);
+    assert!((1.0..6.0).contains(&failure_h), "{failure_h}");
+
+    let (code, p, _) = post_campaign(&server, &json!({"preset": "nope"})).await;
+    assert_eq!(code, 422);
+    assert!(p["errors"][0]["message"].as_str().unwrap().contains("cwru-6205-classification"), "{p}");
+    let (code, p, _) = post_campaign(&server, &json!({"preset": "xjtu-sy-uer204-life", "kind": "sweep"})).await;
+    assert_eq!(code, 422, "{p}");
+    for campaign in [id, life["id"].as_str().unwrap()] {
+        let r = server.client.delete(server.url(&format!("/v1/campaigns/{campaign}"))).send().await.unwrap();
+        assert!([202, 204].contains(&r.status().as_u16()));
+    }
+    server.shutdown().await;
+}

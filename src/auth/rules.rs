@@ -49,6 +49,7 @@ pub const ROUTE_RULES: &[(Method, &str, Access)] = &[
     (Method::DELETE, "/v1/campaigns/{id}", Access::Role(Role::Submit)),
     (Method::GET, "/v1/campaigns/{id}/manifest", Access::Role(Role::Read)),
     (Method::GET, "/v1/campaigns/{id}/dataset", Access::Role(Role::Read)),
+    (Method::GET, "/v1/campaign-presets", Access::Role(Role::Read)),
     // An analysis costs CPU like a job: submit, not read.
     (Method::POST, "/v1/analyses", Access::Role(Role::Submit)),
     (Method::GET, "/v1/keys", Access::Role(Role::Admin)),

@@ -10,6 +10,7 @@ pub mod manifest;
 pub mod npz;
 pub mod plan;
 pub mod pointer;
+pub mod presets;
 pub mod request;
 
 pub use plan::{CampaignDocument, CampaignLimits, CampaignPlan, PlanError, RecordEntry, plan, record_seed};

@@ -153,8 +153,13 @@ pub fn plan(request: &CampaignRequest, limits: &CampaignLimits) -> Result<Campai
 fn normalized_base(base: &SimulationRequest, limits: &Limits) -> Result<(Simulation, Value), PlanError> {
     let simulation = normalize(base, limits)
         .map_err(|causes| PlanError::Simulations { errors: prefixed("/base", &causes, ""), causes: causes.clone() })?;
-    let json = serde_json::to_value(&simulation.request)
+    let mut json = serde_json::to_value(&simulation.request)
         .map_err(|e| invalid("/base", format!("the normalised base does not serialise: {e}")))?;
+    // The normalised request holds every field already: applying its preset again would bring back
+    // what an axis took out (a ball defect's angle). The campaign's own request keeps the name.
+    if let Some(fields) = json.as_object_mut() {
+        fields.remove("preset");
+    }
     Ok((simulation, json))
 }
 
@@ -209,8 +214,15 @@ fn levels(i: usize, axis: &Axis, base: &Value) -> Result<Levels, Vec<FieldError>
 }
 
 /// Puts an axis value into a record's request. `/fault/size/size_mm` exists only in the constant law,
-/// so it holds the defect at that length whatever law the base had.
+/// so it holds the defect at that length whatever law the base had; a ball defect has no fixed
+/// angle, so `/fault/location` = `ball` drops the base's `angle_deg`.
 fn put(doc: &mut Value, axis_pointer: &str, value: Value) -> Result<(), String> {
+    if axis_pointer == "/fault/location"
+        && value == "ball"
+        && let Some(fault) = doc.get_mut("fault").and_then(Value::as_object_mut)
+    {
+        fault.remove("angle_deg");
+    }
     if axis_pointer == "/fault/size/size_mm"
         && let Some(size) = doc.pointer_mut("/fault/size")
         && size.get("law").and_then(Value::as_str) != Some("constant")

@@ -52,12 +52,14 @@ pub enum CampaignRequest {
 
 /// The request as read: one struct, so that an error anywhere in it keeps its JSON Pointer (serde
 /// buffers an internally tagged enum's content, and the pointer of an error inside it is lost).
+/// `preset` names a campaign preset (`GET /v1/campaign-presets`); the fields given beside it replace
+/// the preset's.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct CampaignWire {
-    kind: CampaignKind,
-    #[serde(default)]
-    base: SimulationRequest,
+    preset: Option<String>,
+    kind: Option<CampaignKind>,
+    base: Option<SimulationRequest>,
     axes: Option<Vec<Axis>>,
     design: Option<Design>,
     life: Option<LifeSpec>,
@@ -75,20 +77,39 @@ enum CampaignKind {
 impl TryFrom<CampaignWire> for CampaignRequest {
     type Error = String;
 
-    fn try_from(w: CampaignWire) -> Result<Self, String> {
-        match w.kind {
+    fn try_from(mut w: CampaignWire) -> Result<Self, String> {
+        if let Some(name) = &w.preset {
+            let preset = super::presets::get(name).ok_or_else(|| {
+                format!("unknown campaign preset {name:?}; known: {}", super::presets::names().join(", "))
+            })?;
+            let (kind, base, axes, design, life, seed) = match preset.request {
+                Self::Sweep { base, axes, design, seed } => (CampaignKind::Sweep, base, Some(axes), design, None, seed),
+                Self::Life { base, life, seed } => (CampaignKind::Life, base, None, None, life, seed),
+            };
+            if w.kind.is_some_and(|k| k != kind) {
+                return Err(format!("preset {name:?} is a campaign of the other kind; leave `kind` out"));
+            }
+            w.kind = Some(kind);
+            w.base = w.base.or(Some(base));
+            w.axes = w.axes.or(axes);
+            w.design = w.design.or(design);
+            w.life = w.life.or(life);
+            w.seed = w.seed.or(seed);
+        }
+        let base = w.base.unwrap_or_default();
+        match w.kind.ok_or("a campaign needs `kind` (sweep or life) or a `preset`")? {
             CampaignKind::Sweep => {
                 if w.life.is_some() {
                     return Err("`life` belongs to a campaign of kind life; a sweep varies `axes`".into());
                 }
                 let axes = w.axes.ok_or("a sweep needs `axes`: the parameters it varies")?;
-                Ok(Self::Sweep { base: w.base, axes, design: w.design, seed: w.seed })
+                Ok(Self::Sweep { base, axes, design: w.design, seed: w.seed })
             }
             CampaignKind::Life => {
                 if w.axes.is_some() || w.design.is_some() {
                     return Err("`axes` and `design` belong to a sweep; a life's snapshots follow `life`".into());
                 }
-                Ok(Self::Life { base: w.base, life: w.life, seed: w.seed })
+                Ok(Self::Life { base, life: w.life, seed: w.seed })
             }
         }
     }

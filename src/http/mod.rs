@@ -74,6 +74,7 @@ fn documented_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(campaigns::get_campaign, campaigns::delete_campaign))
         .routes(routes!(campaigns::get_manifest))
         .routes(routes!(dataset::get_dataset))
+        .routes(routes!(campaigns::list_campaign_presets))
         .routes(routes!(analysis::get_spectrum))
         .routes(routes!(plots::get_plot))
         .routes(routes!(analysis::create_analysis))

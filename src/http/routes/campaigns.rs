@@ -16,7 +16,7 @@ use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
 /// Records read from the store per query while building a manifest.
@@ -149,6 +149,21 @@ pub async fn create_campaign(
         response.headers_mut().insert(header::LOCATION, value);
     }
     Ok(response)
+}
+
+/// The named campaigns.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct CampaignPresetList {
+    /// Every campaign preset.
+    pub items: Vec<crate::campaign::presets::CampaignPreset>,
+}
+
+/// Named campaigns (a CWRU-like classification sweep, an XJTU-SY-like life); POST `{"preset": name}`
+/// to run one, with any field beside it replacing the preset's.
+#[utoipa::path(get, path = "/v1/campaign-presets", tag = "campaigns",
+    responses((status = 200, description = "Every campaign preset", body = CampaignPresetList)))]
+pub async fn list_campaign_presets() -> Json<CampaignPresetList> {
+    Json(CampaignPresetList { items: crate::campaign::presets::all() })
 }
 
 /// Query of the listing.
