@@ -59,27 +59,33 @@ pub struct CampaignTally {
 impl CampaignTally {
     /// Adds one record.
     pub fn add(&mut self, record: &JobRecord) {
-        match record.status {
-            JobStatus::Queued => self.queued += 1,
-            JobStatus::Running => self.running += 1,
-            JobStatus::Succeeded => self.succeeded += 1,
-            JobStatus::Failed => self.failed += 1,
-            JobStatus::Cancelled => self.cancelled += 1,
-        }
-        self.progress_sum += if record.status.is_terminal() { 1.0 } else { record.progress };
-        self.first_started_at = min_some(self.first_started_at, record.started_at);
-        self.last_finished_at = self.last_finished_at.max(record.finished_at);
+        self.add_group(record.status, 1, record.progress, record.started_at, record.finished_at);
     }
 
-    /// Records of `status`.
-    pub fn count(&self, status: JobStatus) -> u64 {
+    /// Adds `count` records of `status` whose progress sums to `progress_sum` (a finished record
+    /// counts as done, whatever its progress), started at the earliest at `first_started_at` and
+    /// finished at the latest at `last_finished_at`: one status group as a store counts it.
+    pub fn add_group(
+        &mut self,
+        status: JobStatus,
+        count: u64,
+        progress_sum: f64,
+        first_started_at: Option<DateTime<Utc>>,
+        last_finished_at: Option<DateTime<Utc>>,
+    ) {
         match status {
-            JobStatus::Queued => self.queued,
-            JobStatus::Running => self.running,
-            JobStatus::Succeeded => self.succeeded,
-            JobStatus::Failed => self.failed,
-            JobStatus::Cancelled => self.cancelled,
+            JobStatus::Queued => self.queued += count,
+            JobStatus::Running => self.running += count,
+            JobStatus::Succeeded => self.succeeded += count,
+            JobStatus::Failed => self.failed += count,
+            JobStatus::Cancelled => self.cancelled += count,
         }
+        self.progress_sum += if status.is_terminal() { count as f64 } else { progress_sum };
+        self.first_started_at = match (self.first_started_at, first_started_at) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        self.last_finished_at = self.last_finished_at.max(last_finished_at);
     }
 
     /// Records that can still change.
@@ -90,13 +96,6 @@ impl CampaignTally {
     /// Records counted.
     pub fn total(&self) -> u64 {
         self.queued + self.running + self.succeeded + self.failed + self.cancelled
-    }
-}
-
-fn min_some(a: Option<DateTime<Utc>>, b: Option<DateTime<Utc>>) -> Option<DateTime<Utc>> {
-    match (a, b) {
-        (Some(a), Some(b)) => Some(a.min(b)),
-        (a, b) => a.or(b),
     }
 }
 

@@ -326,20 +326,13 @@ pub(crate) fn tally(groups: Vec<TallyGroup>) -> Result<CampaignTally, StoreError
     let mut tally = CampaignTally::default();
     for group in groups {
         let status = parse_status(&group.status)?;
-        let count = group.count.max(0) as u64;
-        match status {
-            JobStatus::Queued => tally.queued += count,
-            JobStatus::Running => tally.running += count,
-            JobStatus::Succeeded => tally.succeeded += count,
-            JobStatus::Failed => tally.failed += count,
-            JobStatus::Cancelled => tally.cancelled += count,
-        }
-        tally.progress_sum += if status.is_terminal() { count as f64 } else { group.progress };
-        tally.first_started_at = match (tally.first_started_at, group.first_started_at) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        };
-        tally.last_finished_at = tally.last_finished_at.max(group.last_finished_at);
+        tally.add_group(
+            status,
+            group.count.max(0) as u64,
+            group.progress,
+            group.first_started_at,
+            group.last_finished_at,
+        );
     }
     Ok(tally)
 }
