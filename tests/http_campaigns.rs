@@ -35,22 +35,10 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
 
-/// Six records: two sizes x three speeds, 50 ms each of one channel.
-fn sweep(seed: u64) -> Value {
-    json!({
-        "kind": "sweep",
-        "base": {"preset": "zheng2024-outer-2100", "output": {"duration_s": 0.05, "settle_s": 0.02, "channels": ["accel_y"]}},
-        "axes": [{"pointer": "/fault/size/size_mm", "values": [0.1, 0.3]},
-                 {"pointer": "/operating/shaft_speed_rpm", "range": {"from": 1200, "to": 2400, "count": 3}}],
-        "design": {"kind": "grid"},
-        "seed": seed
-    })
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_sweep_runs_end_to_end_and_its_manifest_labels_every_record() {
     let server = start_real(test_config()).await;
-    let (code, accepted, location) = post_campaign(&server, &sweep(7)).await;
+    let (code, accepted, location) = post_campaign(&server, &six_record_sweep(7)).await;
     assert_eq!(code, 202, "{accepted}");
     let id = accepted["id"].as_str().unwrap().to_string();
     assert_eq!(location.as_deref(), Some(format!("/v1/campaigns/{id}").as_str()));
@@ -88,9 +76,14 @@ async fn a_sweep_runs_end_to_end_and_its_manifest_labels_every_record() {
         "accel_y.peak_m_s2",
         "accel_y.kurtosis",
         "accel_y.crest_factor",
+        "accel_y.verdict",
     ] {
         assert!(columns.contains(&needed), "{needed} missing from {columns:?}");
     }
+    // Only a life has a trend.
+    assert!(done["links"].get("trend").is_none(), "{done}");
+    let (code, p) = get_json(&server, &format!("/v1/campaigns/{id}/trend")).await;
+    assert_eq!((code, p["type"].as_str()), (409, Some("https://spall.dev/problems/campaign-kind")), "{p}");
     let mut seeds = Vec::new();
     for (i, row) in rows.iter().enumerate() {
         // The grid's order: the size varies slowest, the speed fastest; the range's ends are exact.
@@ -114,6 +107,9 @@ async fn a_sweep_runs_end_to_end_and_its_manifest_labels_every_record() {
         assert_eq!(record["campaign"]["index"], i as u64);
         assert_eq!(record["request"]["seed"].as_u64(), Some(seeds[i]));
         assert_eq!(f(&record["summary"]["accel_y"]["rms"]), f(&row["accel_y.rms_m_s2"]));
+        // The verdict column is the record's own diagnosis (a 50 ms record: a verdict of some kind).
+        assert_eq!(record["summary"]["accel_y"]["diagnosis"]["verdict"], row["accel_y.verdict"]);
+        assert!(row["accel_y.verdict"].is_string(), "{row}");
     }
     seeds.sort_unstable();
     seeds.dedup();
@@ -348,6 +344,71 @@ async fn a_life_runs_to_failure_and_its_remaining_life_counts_down() {
         }
     }
     assert_eq!(array("accel_y").shape, [rows.len(), 1280]);
+
+    // The trend: the same snapshots in life order, scored, with the diagnosis's first detection.
+    assert_eq!(done["links"]["trend"], format!("/v1/campaigns/{id}/trend"));
+    let (code, trend) = get_json(&server, &format!("/v1/campaigns/{id}/trend")).await;
+    assert_eq!(code, 200, "{trend}");
+    assert_eq!(f(&trend["failure_h"]), failure_h);
+    let snapshots = trend["snapshots"].as_array().unwrap();
+    assert_eq!(snapshots.len(), rows.len());
+    for (snapshot, row) in snapshots.iter().zip(rows) {
+        for column in
+            ["index", "time_h", "fault_size_mm", "rul_h", "status", "id", "accel_y.rms_m_s2", "accel_y.verdict"]
+        {
+            assert_eq!(snapshot[column], row[column], "{column}");
+        }
+    }
+    let verdicts: Vec<&str> = rows.iter().map(|r| r["accel_y.verdict"].as_str().unwrap()).collect();
+    eprintln!("verdicts over the life: {verdicts:?}; scores {}", trend["scores"]);
+    // A 0.8 mm outer-race spall is what the diagnosis is for: the last snapshot names it.
+    assert_eq!(verdicts.last(), Some(&"outer_race"), "{verdicts:?}");
+    let first = verdicts.iter().position(|v| *v == "outer_race").unwrap();
+    let detection = &trend["detections"][0];
+    assert_eq!(
+        (detection["channel"].as_str(), detection["expected_verdict"].as_str()),
+        (Some("accel_y"), Some("outer_race"))
+    );
+    assert_eq!(detection["first"]["index"], first);
+    assert_eq!(f(&detection["first"]["time_h"]), f(&rows[first]["time_h"]));
+    assert_eq!(detection["from_first_snapshot"], first == 0);
+    // A channel that names the fault from the first snapshot says nothing of when it became detectable.
+    if first == 0 {
+        assert!(trend["detection_h"].is_null(), "{trend}");
+    } else {
+        assert_eq!(f(&trend["detection_h"]), f(&rows[first]["time_h"]));
+    }
+    let sustained = verdicts.iter().rposition(|v| *v != "outer_race").map_or(0, |k| k + 1);
+    assert_eq!(detection["sustained"]["index"], sustained);
+    let score =
+        |column: &str| trend["scores"].as_array().unwrap().iter().find(|s| s["column"] == column).unwrap().clone();
+    let rms = score("accel_y.rms_m_s2");
+    assert_eq!(rms["snapshots"], rows.len());
+    // The RMS grows with the spall from snapshot to snapshot: a monotonic, trending indicator.
+    let values: Vec<f64> = rows.iter().map(|r| f(&r["accel_y.rms_m_s2"])).collect();
+    let ups = values.windows(2).filter(|w| w[1] > w[0]).count() as f64;
+    let downs = values.windows(2).filter(|w| w[1] < w[0]).count() as f64;
+    assert!((f(&rms["monotonicity"]) - (ups - downs).abs() / (rows.len() - 1) as f64).abs() < 1e-12, "{rms}");
+    assert!(f(&rms["trendability"]) > 0.5, "{rms}");
+    let r = server.client.get(server.url(&format!("/v1/campaigns/{id}/trend?format=csv"))).send().await.unwrap();
+    assert_eq!(r.headers()["content-type"], "text/csv; charset=utf-8");
+    let csv = r.text().await.unwrap();
+    assert!(csv.starts_with("index,time_h,fault_size_mm,rul_h,status,id,accel_y.rms_m_s2,"), "{csv}");
+    assert_eq!(csv.lines().count(), rows.len() + 1);
+    // The picture: one point per finished snapshot of the indicator asked for.
+    let r = server
+        .client
+        .get(server.url(&format!("/v1/campaigns/{id}/trend?format=svg&indicator=accel_y.peak_m_s2")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!((r.status().as_u16(), r.headers()["content-type"].to_str().unwrap()), (200, "image/svg+xml"));
+    let svg = r.text().await.unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    assert_eq!(doc.descendants().filter(|n| n.has_tag_name("circle")).count(), rows.len());
+    assert!(doc.descendants().filter_map(|n| n.text()).any(|t| t.contains("failure size")), "{svg}");
+    let (code, p) = get_json(&server, &format!("/v1/campaigns/{id}/trend?format=svg&indicator=accel_y.verdict")).await;
+    assert_eq!((code, p["errors"][0]["pointer"].as_str()), (422, Some("/indicator")), "{p}");
     server.shutdown().await;
 }
 

@@ -48,6 +48,7 @@ pub const ROUTE_RULES: &[(Method, &str, Access)] = &[
     (Method::GET, "/v1/campaigns/{id}", Access::Role(Role::Read)),
     (Method::DELETE, "/v1/campaigns/{id}", Access::Role(Role::Submit)),
     (Method::GET, "/v1/campaigns/{id}/manifest", Access::Role(Role::Read)),
+    (Method::GET, "/v1/campaigns/{id}/trend", Access::Role(Role::Read)),
     (Method::GET, "/v1/campaigns/{id}/dataset", Access::Role(Role::Read)),
     (Method::GET, "/v1/campaign-presets", Access::Role(Role::Read)),
     // An analysis costs CPU like a job: submit, not read.

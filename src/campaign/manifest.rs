@@ -25,6 +25,8 @@ pub struct Manifest {
     pub columns: Vec<Column>,
     /// Rows of values, one per column.
     pub rows: Vec<Vec<Value>>,
+    /// Where the channels' indicator columns begin (they run to the end).
+    pub indicator_start: usize,
 }
 
 /// The unit of a channel as a name suffix: `m/s^2` -> `m_s2`, `m/s` -> `m_s`, `mm` -> `mm`.
@@ -90,6 +92,7 @@ pub fn manifest(document: &CampaignDocument, records: &[JobRecord]) -> Manifest 
         columns.push(column("time_h", "the snapshot's time on the life axis"));
         columns.push(column("rul_h", "remaining useful life: hours until the failure size (null if censored)"));
     }
+    let indicator_start = columns.len();
     // Indicator columns for every channel any record has, in the order they first appear.
     let mut channels: Vec<(String, String)> = Vec::new();
     for record in records {
@@ -113,6 +116,10 @@ pub fn manifest(document: &CampaignDocument, records: &[JobRecord]) -> Manifest 
                     format!("squared-envelope spectrum at {what} in the plan's band, (m/s^2)^2 (constant speed only)"),
                 ));
             }
+            columns.push(column(
+                format!("{name}.verdict"),
+                "the service's diagnosis of the signal (outer_race, inner_race, ball, cage or none; constant speed only)",
+            ));
         }
     }
     let empty = RecordEntry { values: Vec::new(), seed: 0, time_h: None, rul_h: None };
@@ -154,12 +161,13 @@ pub fn manifest(document: &CampaignDocument, records: &[JobRecord]) -> Manifest 
                     for (field, ..) in ENVELOPE_LINES {
                         row.push(envelope.and_then(|e| e.get(field)).cloned().unwrap_or(Value::Null));
                     }
+                    row.push(summary.and_then(|s| s.pointer("/diagnosis/verdict")).cloned().unwrap_or(Value::Null));
                 }
             }
             row
         })
         .collect();
-    Manifest { columns, rows }
+    Manifest { columns, rows, indicator_start }
 }
 
 impl Manifest {

@@ -4,6 +4,7 @@
 //! ordinary simulation job in the shared queue, linked to its campaign, so any replica works on it
 //! and it survives restarts; this module only plans them (below `jobs` and `http`, above `sim`).
 
+pub mod dataset;
 pub mod design;
 pub mod life;
 pub mod manifest;
@@ -12,6 +13,7 @@ pub mod plan;
 pub mod pointer;
 pub mod presets;
 pub mod request;
+pub mod trend;
 
 pub use plan::{CampaignDocument, CampaignLimits, CampaignPlan, PlanError, RecordEntry, plan, record_seed};
 pub use request::{Axis, AxisRange, CampaignRequest, Design, LifeSpec, Scale};

@@ -4,9 +4,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod analyze;
+mod campaign;
 mod frequencies;
 mod keys;
 mod openapi;
+mod progress;
 pub mod serve;
 mod simulate;
 
@@ -24,6 +26,8 @@ enum Command {
     Serve(serve::ServeArgs),
     /// Run one simulation request and write the signal.
     Simulate(simulate::SimulateArgs),
+    /// Run a campaign (sweep or life) on every core, writing manifest.csv, dataset.npz and trend.csv.
+    Campaign(campaign::CampaignArgs),
     /// Print a bearing's fault frequencies at a shaft speed.
     Frequencies(frequencies::FrequenciesArgs),
     /// Analyse a measured recording: indicators, envelope lines, fault markers, verdict.
@@ -40,6 +44,7 @@ pub fn main() -> ExitCode {
     match cli.command.unwrap_or(Command::Serve(serve::ServeArgs::default())) {
         Command::Serve(args) => serve::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Campaign(args) => campaign::run(args),
         Command::Frequencies(args) => frequencies::run(args),
         Command::Analyze(args) => analyze::run(*args),
         Command::Openapi(args) => openapi::run(args),

@@ -2,8 +2,8 @@
 //! chunk in the bytes `GET /v1/simulations/{id}/series` writes, to a file or stdout.
 
 mod json_document;
-mod progress;
 
+use super::progress::ProgressBar;
 use crate::http::Problem;
 use crate::http::series::{CsvEncoder, Encoder, NdjsonEncoder, Selection, StreamEnd};
 use crate::jobs::RunError;
@@ -11,7 +11,6 @@ use crate::jobs::simulation::run_error;
 use crate::sim::{self, Chunk, Flow, Limits, RunSummary, SimError, Simulation, SimulationRequest};
 use crate::validation::FieldError;
 use json_document::JsonDocument;
-use progress::ProgressBar;
 use std::fs::File;
 use std::io::{IsTerminal, Read, Write};
 use std::path::{Path, PathBuf};
@@ -130,7 +129,7 @@ fn load(args: &SimulateArgs) -> Result<Simulation, Vec<String>> {
 }
 
 /// One field error as `pointer: message`; a document-level error names its source instead.
-fn field_line(e: &FieldError, source: Option<&str>) -> String {
+pub(super) fn field_line(e: &FieldError, source: Option<&str>) -> String {
     match (e.pointer.is_empty(), source) {
         (false, _) => format!("{}: {}", e.pointer, e.message),
         (true, Some("-")) => format!("request on stdin: {}", e.message),
@@ -140,7 +139,7 @@ fn field_line(e: &FieldError, source: Option<&str>) -> String {
 }
 
 /// Reads the request document from a file or stdin, refusing one larger than the service would take.
-fn read_request(source: &str) -> Result<Vec<u8>, String> {
+pub(super) fn read_request(source: &str) -> Result<Vec<u8>, String> {
     let reader: Box<dyn Read> = if source == "-" {
         Box::new(std::io::stdin().lock())
     } else {
@@ -222,7 +221,7 @@ fn simulate(
     }
 
     let total_s = simulation.plan.internal_steps as f64 * simulation.plan.time_step_s;
-    let mut bar = show_progress.then(|| ProgressBar::new(total_s));
+    let mut bar = show_progress.then(ProgressBar::new);
     let mut sent = 0u64;
     let mut write_error = None;
     let cancel = AtomicBool::new(false);
@@ -232,7 +231,7 @@ fn simulate(
         &cancel,
         &mut |p| {
             if let Some(bar) = bar.as_mut() {
-                bar.update(p.fraction, p.simulated_s);
+                bar.update(p.fraction, || format!("t = {:.3} / {total_s:.3} s", p.simulated_s));
             }
         },
         &mut |chunk: Chunk| {

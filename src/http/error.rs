@@ -63,6 +63,14 @@ pub enum ApiError {
     /// The campaign was deleted.
     #[error("campaign {0} was deleted")]
     CampaignGone(crate::store::CampaignId),
+    /// The campaign is not of the kind the request needs (a trend of a sweep).
+    #[error("campaign {id}: {why}")]
+    CampaignConflict {
+        /// The campaign.
+        id: crate::store::CampaignId,
+        /// What the request needs.
+        why: String,
+    },
     /// No such bearing in the catalog.
     #[error("unknown bearing designation {0:?}")]
     BearingNotFound(String),
@@ -198,7 +206,7 @@ impl ApiError {
             Self::RateLimited { .. } | Self::TenantQuotaFull { .. } => StatusCode::TOO_MANY_REQUESTS,
             Self::JobGone(_) | Self::CampaignGone(_) => StatusCode::GONE,
             Self::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
-            Self::JobConflict { .. } => StatusCode::CONFLICT,
+            Self::JobConflict { .. } | Self::CampaignConflict { .. } => StatusCode::CONFLICT,
             Self::QueueFull { .. } => StatusCode::TOO_MANY_REQUESTS,
             Self::Draining { .. } | Self::StoreUnavailable { .. } | Self::StreamInterrupted { .. } => {
                 StatusCode::SERVICE_UNAVAILABLE
@@ -265,6 +273,9 @@ impl ApiError {
             Self::MethodNotAllowed { .. } => Problem::new("method-not-allowed", "Method not allowed", status, detail),
             Self::JobConflict { .. } => {
                 Problem::new("job-state", "The simulation is not in the right state", status, detail)
+            }
+            Self::CampaignConflict { .. } => {
+                Problem::new("campaign-kind", "The campaign is not of the kind this needs", status, detail)
             }
             Self::QueueFull { retry_after_s, capacity } => Problem {
                 retry_after_s: Some(*retry_after_s),

@@ -59,7 +59,7 @@ use utoipa_axum::routes;
     ),
     // SeriesFormat and PlotKind are referenced by query parameters, which utoipa does not collect on its own.
     components(schemas(Problem, crate::validation::FieldError, series::SeriesFormat, routes::plots::PlotKind,
-        routes::campaigns::ManifestFormat, routes::dataset::DatasetFormat))
+        routes::campaigns::ManifestFormat, routes::campaigns::TrendFormat, routes::dataset::DatasetFormat))
 )]
 struct ApiDoc;
 
@@ -73,6 +73,7 @@ fn documented_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(campaigns::create_campaign, campaigns::list_campaigns))
         .routes(routes!(campaigns::get_campaign, campaigns::delete_campaign))
         .routes(routes!(campaigns::get_manifest))
+        .routes(routes!(campaigns::get_trend))
         .routes(routes!(dataset::get_dataset))
         .routes(routes!(campaigns::list_campaign_presets))
         .routes(routes!(analysis::get_spectrum))

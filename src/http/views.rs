@@ -290,6 +290,9 @@ pub struct CampaignLinks {
     pub manifest: String,
     /// The signals and labels as a NumPy `.npz`, streamed as records finish.
     pub dataset: String,
+    /// A life's trend (`?format=json|csv`); absent for a sweep.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trend: Option<String>,
 }
 
 /// A campaign: its status, record counts, progress, the request with its defaults filled in, and links.
@@ -392,6 +395,8 @@ impl CampaignStatus {
             links: CampaignLinks {
                 manifest: format!("{base}/manifest"),
                 dataset: format!("{base}/dataset"),
+                trend: matches!(document.request, crate::campaign::CampaignRequest::Life { .. })
+                    .then(|| format!("{base}/trend")),
                 self_: base,
             },
         }

@@ -2,14 +2,16 @@
 //! errors as job failures that carry the solver's numbers, and the per-channel summary of the signal.
 
 use super::{Job, RunContext, RunError, RunOutcome, Work};
+use super::{NewJob, TenantQuota};
 use crate::bearing::FaultFrequencies;
+use crate::bearing::Geometry;
 use crate::signal::{
-    Band, MarkerSettings, SignalError, SpectrumPlanner, Window, marker_specs, measure_markers,
-    squared_envelope_spectrum, time_indicators,
+    AnalysisOptions, Band, MarkerSettings, SignalError, SpectrumPlanner, Verdict, Window, analyze, marker_specs,
+    measure_markers, squared_envelope_spectrum, time_indicators,
 };
 use crate::sim::{Flow, Limits, SimError, Simulation, SimulationRequest, normalize, run};
 use crate::solver::{SolverError, SystemError};
-use crate::store::{JobFailure, SolverTotals};
+use crate::store::{JobFailure, SeriesPlan, SolverTotals};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use utoipa::ToSchema;
@@ -30,6 +32,36 @@ pub struct SimulationJob {
     pub request: SimulationRequest,
     /// Samples per channel in each chunk.
     pub chunk_samples: usize,
+}
+
+impl SimulationJob {
+    /// The job of a normalised simulation for `tenant` (no idempotency key, no campaign), chunked by
+    /// `chunk_samples`.
+    pub fn new_job(
+        simulation: Simulation,
+        chunk_samples: usize,
+        tenant: &str,
+        quota: TenantQuota,
+    ) -> serde_json::Result<NewJob<SimulationJob>> {
+        let config = &simulation.config;
+        let plan = SeriesPlan {
+            channels: config.output.channels.iter().map(|c| c.name().to_string()).collect(),
+            units: config.output.channels.iter().map(|c| c.unit().to_string()).collect(),
+            sample_rate_hz: config.output.sample_rate_hz,
+            total_samples: config.timing.output_samples,
+        };
+        Ok(NewJob {
+            request: serde_json::to_value(&simulation.request)?,
+            fault_frequencies: config.fault_frequencies_json()?,
+            plan,
+            run: serde_json::to_value(&simulation.plan)?,
+            idempotency: None,
+            tenant: tenant.to_string(),
+            quota,
+            campaign: None,
+            data: SimulationJob { request: simulation.request, chunk_samples },
+        })
+    }
 }
 
 impl Job for SimulationJob {
@@ -94,16 +126,23 @@ pub fn simulation_work(simulation: Simulation, chunk_samples: usize) -> Work {
         );
         let mut channels = serde_json::Map::new();
         // The plain envelope's lines at the nominal fault frequencies mean something at a constant speed only.
-        let constant_speed = simulation.config.fault_frequency_ranges.is_none();
-        for (index, channel) in simulation.config.output.channels.iter().enumerate() {
+        let config = &simulation.config;
+        let constant_speed = config.fault_frequency_ranges.is_none();
+        let mut planner = SpectrumPlanner::new();
+        for (index, channel) in config.output.channels.iter().enumerate() {
             let samples = ctx.read_channel(index)?;
             if let Some(mut s) = channel_summary(&samples, channel.unit()) {
                 if channel.is_acceleration() && constant_speed {
-                    s.envelope = envelope_lines(
+                    let fs = config.output.sample_rate_hz;
+                    let band = simulation.plan.envelope_band_hz;
+                    s.envelope = envelope_lines(&samples, fs, band, &config.fault_frequencies, &mut planner);
+                    s.diagnosis = diagnosis_summary(
                         &samples,
-                        simulation.config.output.sample_rate_hz,
-                        simulation.plan.envelope_band_hz,
-                        &simulation.config.fault_frequencies,
+                        fs,
+                        &config.bearing.geometry,
+                        config.operating.shaft_speed_rpm,
+                        band,
+                        &mut planner,
                     );
                 }
                 let value = serde_json::to_value(s).map_err(|e| {
@@ -182,6 +221,20 @@ pub struct ChannelSummary {
     /// fault frequencies, in the plan's envelope band.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub envelope: Option<EnvelopeLines>,
+    /// Acceleration channels at a constant speed: the service's diagnosis of the signal, as
+    /// `GET /v1/simulations/{id}/spectrum` makes it with its defaults (the plan's envelope band).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diagnosis: Option<DiagnosisSummary>,
+}
+
+/// The verdict of the service's diagnosis and its score; the spectrum endpoint gives the evidence.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct DiagnosisSummary {
+    /// `outer_race`, `inner_race`, `ball`, `cage` or `none`.
+    pub verdict: Verdict,
+    /// The verdict family's score (dB of its fundamental above the support threshold, plus its
+    /// harmonics' and sidebands' shares); 0 for `none`.
+    pub score_db: f64,
 }
 
 /// The squared-envelope spectrum (Hann window, in the plan's band) at each fault family's fundamental:
@@ -204,10 +257,10 @@ pub fn envelope_lines(
     sample_rate_hz: f64,
     band_hz: [f64; 2],
     frequencies: &FaultFrequencies,
+    planner: &mut SpectrumPlanner,
 ) -> Option<EnvelopeLines> {
-    let mut planner = SpectrumPlanner::new();
     let band = Band::new(band_hz[0], band_hz[1]);
-    let envelope = squared_envelope_spectrum(samples, sample_rate_hz, band, Window::Hann, None, &mut planner).ok()?;
+    let envelope = squared_envelope_spectrum(samples, sample_rate_hz, band, Window::Hann, None, planner).ok()?;
     let markers = measure_markers(&envelope.spectrum, &marker_specs(frequencies, 1, 0), &MarkerSettings::default());
     let line = |label: &str| markers.iter().find(|m| m.label == label).and_then(|m| m.amplitude);
     Some(EnvelopeLines {
@@ -216,6 +269,36 @@ pub fn envelope_lines(
         bpfi_m2_s4: line("1xBPFI"),
         two_bsf_m2_s4: line("1x2BSF"),
     })
+}
+
+/// The service's diagnosis of an acceleration signal at a constant speed: the analysis the spectrum
+/// endpoint runs by default, in the plan's envelope band (the fast kurtogram's when that band does
+/// not fit below Nyquist). `None` when the signal is too short to analyse.
+pub fn diagnosis_summary(
+    samples: &[f64],
+    sample_rate_hz: f64,
+    bearing: &Geometry,
+    shaft_speed_rpm: f64,
+    plan_band_hz: [f64; 2],
+    planner: &mut SpectrumPlanner,
+) -> Option<DiagnosisSummary> {
+    let [low, high] = plan_band_hz;
+    let fits = low > 0.0 && low < high && high <= sample_rate_hz / 2.0;
+    let options = AnalysisOptions {
+        band_low_hz: fits.then_some(low),
+        band_high_hz: fits.then_some(high),
+        ..AnalysisOptions::default()
+    };
+    let analysis = analyze(samples, sample_rate_hz, bearing, shaft_speed_rpm, &options, planner).ok()?;
+    let diagnosis = &analysis.diagnosis;
+    let score_db = match diagnosis.verdict {
+        Verdict::OuterRace => diagnosis.scores.outer_race,
+        Verdict::InnerRace => diagnosis.scores.inner_race,
+        Verdict::Ball => diagnosis.scores.ball,
+        Verdict::Cage => diagnosis.scores.cage,
+        Verdict::None => 0.0,
+    };
+    Some(DiagnosisSummary { verdict: diagnosis.verdict, score_db })
 }
 
 /// The summary of one channel from `signal`'s time-domain indicators; `None` for an empty channel.
@@ -231,6 +314,7 @@ pub fn channel_summary(samples: &[f64], unit: &str) -> Option<ChannelSummary> {
             kurtosis: Some(t.kurtosis),
             skewness: Some(t.skewness),
             envelope: None,
+            diagnosis: None,
         }),
         // A constant channel (e.g. the fault size under the constant law) has no shape statistics.
         Err(SignalError::ConstantSignal { value }) => Some(ChannelSummary {
@@ -243,6 +327,7 @@ pub fn channel_summary(samples: &[f64], unit: &str) -> Option<ChannelSummary> {
             kurtosis: None,
             skewness: None,
             envelope: None,
+            diagnosis: None,
         }),
         Err(_) => None,
     }
@@ -325,11 +410,37 @@ mod tests {
                     * (2.0 * std::f64::consts::PI * 3000.0 * t).sin()
             })
             .collect();
-        let lines = envelope_lines(&x, fs, [2000.0, 4000.0], &f).unwrap();
+        let mut planner = SpectrumPlanner::new();
+        let lines = envelope_lines(&x, fs, [2000.0, 4000.0], &f, &mut planner).unwrap();
         let bpfo = lines.bpfo_m2_s4.unwrap();
         assert!((bpfo - 2.0 * m * a * a).abs() < 0.05 * 2.0 * m * a * a, "{lines:?}");
         assert!(lines.bpfi_m2_s4.unwrap() < 1e-3 * bpfo && lines.two_bsf_m2_s4.unwrap() < 1e-3 * bpfo, "{lines:?}");
-        assert!(envelope_lines(&x[..8], fs, [2000.0, 4000.0], &f).is_none(), "too short for the band");
+        assert!(envelope_lines(&x[..8], fs, [2000.0, 4000.0], &f, &mut planner).is_none(), "too short for the band");
+    }
+
+    #[test]
+    fn the_diagnosis_names_a_carrier_modulated_at_bpfo_outer_race_and_calls_plain_noise_none() {
+        use crate::signal::synthetic::{Noise, amplitude_modulated};
+        let bearing = crate::bearing::catalog::lookup("UER204").unwrap().geometry;
+        let f = FaultFrequencies::at_rpm(&bearing, 2100.0);
+        let (fs, n) = (25600.0, 32768);
+        let noise = Noise::new(7).gaussian(n, 1.0);
+        let carrier = amplitude_modulated(n, fs, 3000.0, f.bpfo_hz, 0.8, 2.0);
+        let faulty: Vec<f64> = carrier.iter().zip(&noise).map(|(c, w)| c + w).collect();
+        let mut planner = SpectrumPlanner::new();
+        let band = [2000.0, 4000.0];
+        let d = diagnosis_summary(&faulty, fs, &bearing, 2100.0, band, &mut planner).unwrap();
+        assert_eq!(d.verdict, Verdict::OuterRace, "{d:?}");
+        assert!(d.score_db > 0.0, "{d:?}");
+        let healthy = diagnosis_summary(&noise, fs, &bearing, 2100.0, band, &mut planner).unwrap();
+        assert_eq!(healthy, DiagnosisSummary { verdict: Verdict::None, score_db: 0.0 });
+        // A plan band above Nyquist leaves the choice to the kurtogram, which finds an impulsive band:
+        // decaying 4 kHz resonances struck at BPFO.
+        let strikes = crate::signal::synthetic::ImpulseTrain::new(f.bpfo_hz, 4000.0, 0.05, 5.0).samples(n, fs);
+        let impacts: Vec<f64> = strikes.iter().zip(&noise).map(|(s, w)| s + w).collect();
+        let d = diagnosis_summary(&impacts, fs, &bearing, 2100.0, [20000.0, 40000.0], &mut planner).unwrap();
+        assert_eq!(d.verdict, Verdict::OuterRace, "{d:?}");
+        assert!(diagnosis_summary(&faulty[..16], fs, &bearing, 2100.0, band, &mut planner).is_none());
     }
 
     #[test]

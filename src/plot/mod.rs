@@ -1,5 +1,5 @@
 //! Pictures of results as SVG: spectra with their fault markers and verdict, and traces over time
-//! (waveforms, the fault size). Pure: values in, an SVG document out; the shell serves and caches it.
+//! (waveforms, the fault size), and a life's indicator over its hours. Pure: values in, an SVG document out; the shell serves and caches it.
 //!
 //! Drawn with plotters' SVG backend only, in a light theme, with generic font families (no font
 //! files: the viewer's sans-serif is used), so a picture renders the same offline anywhere.
@@ -7,10 +7,12 @@
 mod reduce;
 mod spectrum;
 mod trace;
+mod trend;
 
 pub use reduce::{Column, min_max_columns};
 pub use spectrum::spectrum_svg;
 pub use trace::{Trace, trace_svg};
+pub use trend::{LifeTrend, trend_svg};
 
 /// Smallest width accepted (px).
 pub const MIN_WIDTH_PX: u32 = 320;

@@ -209,3 +209,15 @@ pub async fn post(server: &TestServer, body: &serde_json::Value) -> (u16, serde_
     let status = r.status().as_u16();
     (status, r.json().await.unwrap())
 }
+
+/// A campaign of six records: two sizes x three speeds, 50 ms each of one channel.
+pub fn six_record_sweep(seed: u64) -> serde_json::Value {
+    serde_json::json!({
+        "kind": "sweep",
+        "base": {"preset": "zheng2024-outer-2100", "output": {"duration_s": 0.05, "settle_s": 0.02, "channels": ["accel_y"]}},
+        "axes": [{"pointer": "/fault/size/size_mm", "values": [0.1, 0.3]},
+                 {"pointer": "/operating/shaft_speed_rpm", "range": {"from": 1200, "to": 2400, "count": 3}}],
+        "design": {"kind": "grid"},
+        "seed": seed
+    })
+}

@@ -2,7 +2,9 @@
 //! cancel/delete, and the manifest of the dataset.
 
 use crate::auth::Principal;
-use crate::campaign::manifest::manifest;
+use crate::campaign::dataset::records_of;
+use crate::campaign::manifest::{Manifest, manifest};
+use crate::campaign::trend::{TrendDocument, trend};
 use crate::campaign::{CampaignDocument, CampaignRequest, PlanError, plan};
 use crate::http::error::ApiError;
 use crate::http::extract::{JsonBody, Params, QueryParams, page, page_expects};
@@ -10,7 +12,8 @@ use crate::http::problem::Problem;
 use crate::http::routes::simulations::simulation_job;
 use crate::http::state::AppState;
 use crate::http::views::{CampaignList, CampaignStatus, ManifestDocument};
-use crate::store::{CampaignCancel, CampaignId, CampaignQuery, CampaignRecord, CampaignTally, JobRecord, StoreError};
+use crate::plot;
+use crate::store::{CampaignCancel, CampaignId, CampaignQuery, CampaignRecord, CampaignTally, StoreError};
 use crate::validation::FieldError;
 use axum::Json;
 use axum::extract::{Path, State};
@@ -18,9 +21,6 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
-
-/// Records read from the store per query while building a manifest.
-const RECORDS_PER_READ: u32 = 1000;
 
 pub(crate) fn parse_campaign_id(text: &str) -> Result<CampaignId, ApiError> {
     CampaignId::parse_str(text).map_err(|_| {
@@ -45,20 +45,6 @@ pub(crate) async fn visible_campaign(
             _ => Err(ApiError::CampaignNotFound(id)),
         },
         Err(e) => Err(e.into()),
-    }
-}
-
-/// Every record of the campaign, in index order.
-pub(crate) async fn all_records(app: &AppState, campaign: &CampaignRecord) -> Result<Vec<JobRecord>, ApiError> {
-    let mut records: Vec<JobRecord> = Vec::with_capacity(campaign.records as usize);
-    loop {
-        let from = records.len() as u32;
-        let page = app.store().campaign_records(campaign.id, from, RECORDS_PER_READ).await?;
-        let done = (page.len() as u32) < RECORDS_PER_READ;
-        records.extend(page);
-        if done {
-            return Ok(records);
-        }
     }
 }
 
@@ -312,17 +298,141 @@ pub async fn get_manifest(
     let id = parse_campaign_id(&id)?;
     let (campaign, _) = visible_campaign(&app, &principal, id).await?;
     let document = document(&campaign)?;
-    let records = all_records(&app, &campaign).await?;
+    let records = records_of(&**app.store(), &campaign).await?;
     let table = manifest(&document, &records);
     Ok(match params.format.unwrap_or_default() {
         ManifestFormat::Json => {
             Json(ManifestDocument { campaign_id: id, records: table.json_rows(), columns: table.columns })
                 .into_response()
         }
-        ManifestFormat::Csv => {
-            let mut response = table.csv().into_response();
-            response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/csv; charset=utf-8"));
+        ManifestFormat::Csv => csv_response(&table),
+    })
+}
+
+fn csv_response(table: &Manifest) -> Response {
+    let mut response = table.csv().into_response();
+    response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/csv; charset=utf-8"));
+    response
+}
+
+/// Format of the trend.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TrendFormat {
+    /// The document: failure, detections, scores, columns and one object per snapshot.
+    #[default]
+    Json,
+    /// RFC 4180 CSV of the snapshots, with a header row.
+    Csv,
+    /// A picture of one indicator over the life, the detection and the failure marked.
+    Svg,
+}
+
+/// Query of the trend.
+#[derive(Debug, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct TrendParams {
+    /// `json` (default), `csv` or `svg`.
+    pub format: Option<TrendFormat>,
+    /// `svg`: the indicator column drawn (default the first channel's RMS, e.g. `accel_y.rms_m_s2`).
+    pub indicator: Option<String>,
+    /// `svg`: width of the picture (px), 320..=4000; default 800.
+    #[param(minimum = 320, maximum = 4000)]
+    pub width: Option<u32>,
+    /// `svg`: height of the picture (px), 200..=3000; default 400.
+    #[param(minimum = 200, maximum = 3000)]
+    pub height: Option<u32>,
+}
+
+impl QueryParams for TrendParams {
+    fn expects(name: &str) -> Option<String> {
+        crate::http::routes::plots::PlotParams::expects(name)
+    }
+}
+
+/// A life's trend: per snapshot its time, fault size, remaining life and indicators; when the
+/// service's diagnosis first names the fault; each indicator's monotonicity and trendability.
+#[utoipa::path(
+    get, path = "/v1/campaigns/{id}/trend", tag = "campaigns",
+    params(("id" = String, Path, description = "Campaign id (UUID) of a life"), TrendParams),
+    responses(
+        (status = 200, description = "The trend. CSV: one row per snapshot with the columns index, time_h, \
+            fault_size_mm, rul_h, status, id and the manifest's channel columns (the scores and detections are in \
+            the JSON document only). SVG: one indicator's finished snapshots against the life's hours, the \
+            detection_h and failure_h marked. Snapshots not yet finished have empty indicators; the scores and \
+            detections read the finished ones.",
+            content((TrendDocument = "application/json"), (String = "text/csv"), (String = "image/svg+xml"))),
+        (status = 400, description = "The id is not a UUID, or a parameter is unknown or repeated", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such campaign", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The campaign is a sweep: only a life has a trend", body = Problem, content_type = "application/problem+json"),
+        (status = 410, description = "Deleted", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "An unknown format, an indicator that is no numeric channel column, or a size \
+            out of bounds", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn get_trend(
+    State(app): State<AppState>,
+    principal: Principal,
+    Path(id): Path<String>,
+    Params(params): Params<TrendParams>,
+) -> Result<Response, ApiError> {
+    let id = parse_campaign_id(&id)?;
+    let format = params.format.unwrap_or_default();
+    let size = crate::http::routes::plots::picture_size(params.width, params.height).map_err(ApiError::Validation)?;
+    let (campaign, _) = visible_campaign(&app, &principal, id).await?;
+    let document = document(&campaign)?;
+    if !matches!(document.request, CampaignRequest::Life { .. }) {
+        return Err(ApiError::CampaignConflict {
+            id,
+            why: "a trend follows one bearing through its life; this campaign is a sweep (read its manifest)".into(),
+        });
+    }
+    let records = records_of(&**app.store(), &campaign).await?;
+    let life = trend(&manifest(&document, &records));
+    let report = TrendDocument::of(id, &document, &life);
+    Ok(match format {
+        TrendFormat::Json => Json(report).into_response(),
+        TrendFormat::Csv => csv_response(&life.table()),
+        TrendFormat::Svg => {
+            let svg = trend_picture(&report, params.indicator.as_deref(), size)?;
+            let mut response = svg.into_response();
+            response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("image/svg+xml"));
             response
         }
     })
+}
+
+/// The picture of one indicator of the trend.
+fn trend_picture(report: &TrendDocument, indicator: Option<&str>, size: plot::Size) -> Result<String, ApiError> {
+    let numeric: Vec<&str> = report.scores.iter().map(|s| s.column.as_str()).collect();
+    let indicator = match indicator {
+        Some(name) if numeric.contains(&name) => name,
+        Some(name) => {
+            return Err(ApiError::Validation(vec![FieldError {
+                pointer: "/indicator".into(),
+                message: format!("{name:?} is no numeric indicator of this life; one of {numeric:?}"),
+            }]));
+        }
+        None => numeric.iter().copied().find(|n| n.contains(".rms_")).or(numeric.first().copied()).unwrap_or(""),
+    };
+    let points: Vec<(f64, f64)> = report
+        .snapshots
+        .iter()
+        .filter_map(|row| Some((row.get("time_h")?.as_f64()?, row.get(indicator)?.as_f64()?)))
+        .collect();
+    let caption = plot::Caption {
+        title: format!("campaign {}: {indicator} over the life", report.campaign_id),
+        subtitle: Some(format!(
+            "{} of {} snapshots finished; failure at {}; first named by the diagnosis at {}",
+            points.len(),
+            report.snapshots.len(),
+            report.failure_h.map_or_else(|| "- (censored)".into(), |h| format!("{h:.2} h")),
+            report.detection_h.map_or_else(|| "-".into(), |h| format!("{h:.2} h")),
+        )),
+        band_origin: None,
+    };
+    let trend =
+        plot::LifeTrend { indicator, points: &points, detection_h: report.detection_h, failure_h: report.failure_h };
+    plot::trend_svg(&trend, &caption, size).map_err(|e| ApiError::Internal(e.to_string()))
 }

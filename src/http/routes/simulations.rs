@@ -13,7 +13,7 @@ use crate::http::state::AppState;
 use crate::http::views::{SimulationList, SimulationStatus};
 use crate::jobs::{CancelOutcome, NewJob, SimulationJob, Submitted};
 use crate::sim::{SimulationRequest, normalize};
-use crate::store::{ChunkRead, IdempotencyTag, JobStatus, ListQuery, SeriesEnd, SeriesPlan};
+use crate::store::{ChunkRead, IdempotencyTag, JobStatus, ListQuery, SeriesEnd};
 use crate::validation::FieldError;
 use axum::Json;
 use axum::extract::{Path, State};
@@ -61,25 +61,8 @@ pub(crate) fn simulation_job(
     app: &AppState,
     principal: &Principal,
 ) -> Result<NewJob<SimulationJob>, ApiError> {
-    let config = &simulation.config;
-    let plan = SeriesPlan {
-        channels: config.output.channels.iter().map(|c| c.name().to_string()).collect(),
-        units: config.output.channels.iter().map(|c| c.unit().to_string()).collect(),
-        sample_rate_hz: config.output.sample_rate_hz,
-        total_samples: config.timing.output_samples,
-    };
-    let internal = |e: serde_json::Error| ApiError::Internal(e.to_string());
-    Ok(NewJob {
-        request: serde_json::to_value(&simulation.request).map_err(internal)?,
-        fault_frequencies: config.fault_frequencies_json().map_err(internal)?,
-        plan,
-        run: serde_json::to_value(&simulation.plan).map_err(internal)?,
-        idempotency: None,
-        tenant: principal.tenant.clone(),
-        quota: principal.job_quota(),
-        campaign: None,
-        data: SimulationJob { request: simulation.request, chunk_samples: app.config().jobs.chunk_samples },
-    })
+    SimulationJob::new_job(simulation, app.config().jobs.chunk_samples, &principal.tenant, principal.job_quota())
+        .map_err(|e| ApiError::Internal(e.to_string()))
 }
 
 /// Validates a simulation request and queues it.

@@ -1,4 +1,5 @@
-//! A progress line on stderr, redrawn in place: percent, simulated time and the time left.
+//! A progress line on stderr, redrawn in place: percent, what is done (the caller's words) and the
+//! time left.
 
 use std::io::Write;
 use std::time::{Duration, Instant};
@@ -10,27 +11,27 @@ const REDRAW_EVERY: Duration = Duration::from_millis(100);
 const BAR_WIDTH: usize = 30;
 
 /// A redrawn progress line; only used when stderr is a terminal.
-pub(super) struct ProgressBar {
+pub(crate) struct ProgressBar {
     started: Instant,
     last_drawn: Option<Instant>,
-    total_s: f64,
     width: usize,
 }
 
 impl ProgressBar {
-    /// A bar for a run of `total_s` seconds of simulated time (settling included).
-    pub(super) fn new(total_s: f64) -> Self {
-        Self { started: Instant::now(), last_drawn: None, total_s, width: 0 }
+    /// A bar starting now.
+    pub(crate) fn new() -> Self {
+        Self { started: Instant::now(), last_drawn: None, width: 0 }
     }
 
-    /// Redraws the line for `fraction` (0..1) done at `simulated_s`, unless it was drawn very recently.
-    pub(super) fn update(&mut self, fraction: f64, simulated_s: f64) {
+    /// Redraws the line for `fraction` (0..1) done, `done` saying what in words, unless it was drawn
+    /// very recently. `done` is only called when the line is drawn.
+    pub(crate) fn update(&mut self, fraction: f64, done: impl FnOnce() -> String) {
         let now = Instant::now();
         if self.last_drawn.is_some_and(|t| now - t < REDRAW_EVERY) && fraction < 1.0 {
             return;
         }
         self.last_drawn = Some(now);
-        let line = render(fraction, simulated_s, self.total_s, now - self.started);
+        let line = render(fraction, &done(), now - self.started);
         self.width = self.width.max(line.len());
         let mut stderr = std::io::stderr().lock();
         // A progress line that cannot be drawn is not worth failing the run for.
@@ -39,7 +40,7 @@ impl ProgressBar {
     }
 
     /// Erases the line, so the summary or an error starts at the left margin.
-    pub(super) fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         if self.last_drawn.is_some() {
             let mut stderr = std::io::stderr().lock();
             let _ = write!(stderr, "\r{:width$}\r", "", width = self.width);
@@ -49,7 +50,7 @@ impl ProgressBar {
 }
 
 /// `  42% [############                  ] t = 0.441 / 1.050 s, 3 s left`
-fn render(fraction: f64, simulated_s: f64, total_s: f64, elapsed: Duration) -> String {
+fn render(fraction: f64, done: &str, elapsed: Duration) -> String {
     let fraction = if fraction.is_finite() { fraction.clamp(0.0, 1.0) } else { 0.0 };
     let filled = (fraction * BAR_WIDTH as f64).round() as usize;
     let left = if fraction > 0.0 {
@@ -59,9 +60,9 @@ fn render(fraction: f64, simulated_s: f64, total_s: f64, elapsed: Duration) -> S
         "starting".to_owned()
     };
     format!(
-        "{percent:>4.0}% [{done}{todo}] t = {simulated_s:.3} / {total_s:.3} s, {left}",
+        "{percent:>4.0}% [{bar}{todo}] {done}, {left}",
         percent = fraction * 100.0,
-        done = "#".repeat(filled),
+        bar = "#".repeat(filled),
         todo = " ".repeat(BAR_WIDTH - filled),
     )
 }
@@ -78,12 +79,12 @@ mod tests {
 
     #[test]
     fn the_line_shows_percent_time_and_what_is_left() {
-        let line = render(0.25, 0.2625, 1.05, Duration::from_secs(10));
+        let line = render(0.25, "t = 0.263 / 1.050 s", Duration::from_secs(10));
         assert!(line.starts_with("  25% [########"), "{line}");
         assert!(line.contains("t = 0.263 / 1.050 s"), "{line}");
         // A quarter done in 10 s: 30 s to go.
         assert!(line.ends_with("30 s left"), "{line}");
-        assert!(render(0.0, 0.0, 1.0, Duration::ZERO).ends_with("starting"));
+        assert!(render(0.0, "0 / 6 records", Duration::ZERO).ends_with("0 / 6 records, starting"));
         assert_eq!(duration_words(200.4), "3 min 20 s");
     }
 }
