@@ -50,13 +50,16 @@ pub fn all() -> Vec<CampaignPreset> {
         CampaignPreset {
             name: "xjtu-sy-uer204-life",
             title: "An XJTU-SY-like run to failure: UER204 at 2100 rpm and 12 kN, an outer-race defect through \
-                    0.3 / 0.5 / 0.8 mm over [2, 1.5, 0.5] h, 1.28 s at 25.6 kHz every minute",
+                    0.3 / 0.5 / 0.8 mm over [2, 1.5, 0.5] h, 1.28 s at 25.6 kHz every minute with 5 m/s^2 of noise",
             source: "Operating condition 1 of XJTU-SY (Wang et al. 2020: 35 Hz, 12 kN, 25.6 kHz, 1.28 s every \
                      minute); stage boundaries of Zheng, Xiang & Luo (2024). The stage durations are chosen here \
-                     (a few hours, like the condition's shortest lives), not taken from the dataset.",
+                     (a few hours, like the condition's shortest lives), not taken from the dataset, and so is the \
+                     5 m/s^2 RMS of white measurement noise on both axes (without noise a simulation is strictly \
+                     periodic and the diagnosis names the fault from the first micrometre).",
             request: request(serde_json::json!({
                 "kind": "life",
-                "base": {"preset": "zheng2024-outer-2100", "output": {"channels": ["accel_x", "accel_y"]}},
+                "base": {"preset": "zheng2024-outer-2100",
+                         "output": {"channels": ["accel_x", "accel_y"], "noise_rms_m_s2": 5.0}},
                 "life": {"snapshot_s": 1.28, "interval_s": 60, "stage_hours": [2, 1.5, 0.5], "max_duration_h": 6},
                 "seed": 1
             })),
