@@ -3,6 +3,7 @@
 
 use super::{Caption, Column, PlotError, Size, axes, frame, theme};
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// A life's indicator to draw.
 #[derive(Debug, Clone, Copy)]
@@ -46,8 +47,12 @@ pub fn trend_svg(trend: &LifeTrend<'_>, caption: &Caption, size: Size) -> Result
             chart
                 .draw_series(LineSeries::new([(at, low), (at, high)], colour.stroke_width(size.px(1.5))))
                 .map_err(PlotError::of)?;
-            let style = TextStyle::from(label.clone()).color(&colour);
-            chart.draw_series([Text::new(format!("{text} {at:.2} h"), (at, high), style)]).map_err(PlotError::of)?;
+            // Labels right of a mark in the left part, left of it near the right edge (where they would be cut).
+            let near_end = at > 0.6 * end_h;
+            let side = if near_end { HPos::Right } else { HPos::Left };
+            let style = TextStyle::from(label.clone()).color(&colour).pos(Pos::new(side, VPos::Top));
+            let text = if near_end { format!("{text} {at:.2} h ") } else { format!(" {text} {at:.2} h") };
+            chart.draw_series([Text::new(text, (at, high), style)]).map_err(PlotError::of)?;
         }
         root.present().map_err(PlotError::of)?;
     }
