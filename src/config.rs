@@ -222,7 +222,7 @@ impl LimitsConfig {
         crate::sim::Limits {
             max_duration_s: self.max_duration_s,
             max_settle_s: self.max_settle_s,
-            max_internal_steps: self.max_steps_per_job,
+            max_steps_per_job: self.max_steps_per_job,
             min_sample_rate_hz: self.min_sample_rate_hz,
             max_sample_rate_hz: self.max_sample_rate_hz,
             max_channels: self.max_channels,
@@ -294,7 +294,7 @@ impl Config {
         if self.jobs.queue_capacity == 0 {
             return bad("jobs.queue_capacity", "must be at least 1");
         }
-        if !(1..=crate::jobs::simulation::MAX_CHUNK_SAMPLES).contains(&self.jobs.chunk_samples) {
+        if !(1..=crate::sim::run::MAX_CHUNK_SAMPLES).contains(&self.jobs.chunk_samples) {
             return bad("jobs.chunk_samples", "must be in 1..=1048576");
         }
         if self.jobs.max_attempts == 0 {
@@ -364,6 +364,12 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_simulation_layers_default_limits_are_the_embedded_configs() {
+        // The CLI's `sim::Limits::default()` and the service's `[limits]` must refuse the same requests.
+        assert_eq!(Config::embedded_default().limits.simulation_limits(), crate::sim::Limits::default());
+    }
 
     #[test]
     fn embedded_default_parses_and_serves_on_8080() {

@@ -12,17 +12,90 @@ pub const MAX_FIELD_ERRORS: usize = 20;
 pub const MAX_QUOTED_CHARS: usize = 64;
 
 /// One invalid field: where it is in the request and what is wrong with it.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct FieldError {
     /// JSON Pointer into the request, e.g. `/operating/shaft_speed_rpm`.
     pub pointer: String,
     /// What is wrong, naming the value and the limit.
     pub message: String,
+    /// The configured limit the field went beyond, when that is what is wrong (the problem
+    /// document shows it as its `limit_name` and `limit`).
+    #[serde(skip)]
+    #[schema(ignore)]
+    pub limit: Option<Limit>,
+}
+
+impl FieldError {
+    /// A problem at `pointer` that is no configured limit.
+    pub fn new(pointer: String, message: String) -> Self {
+        Self { pointer, message, limit: None }
+    }
+
+    /// A field beyond the configured `limit`.
+    pub fn over(pointer: String, message: String, limit: Limit) -> Self {
+        Self { pointer, message, limit: Some(limit) }
+    }
+}
+
+/// A configured limit a request can go beyond: which one, with its value. Each is named by its key
+/// in the configuration (`config/default.toml`), which is what a refusal shows as `limit_name`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Limit {
+    /// `limits.max_duration_s`: longest output signal (s).
+    MaxDurationS(f64),
+    /// `limits.max_settle_s`: longest settling time (s).
+    MaxSettleS(f64),
+    /// `limits.max_steps_per_job`: most internal solver steps of one job.
+    MaxStepsPerJob(u64),
+    /// `limits.min_sample_rate_hz`: lowest output sample rate (Hz).
+    MinSampleRateHz(f64),
+    /// `limits.max_sample_rate_hz`: highest output sample rate (Hz).
+    MaxSampleRateHz(f64),
+    /// `limits.max_channels`: most output channels of one job.
+    MaxChannels(usize),
+    /// `limits.max_upload_samples`: most samples of an uploaded recording.
+    MaxUploadSamples(usize),
+    /// `limits.max_campaign_records`: most records of one campaign.
+    MaxCampaignRecords(u32),
+    /// `limits.max_campaign_steps`: most internal solver steps of one campaign's records together.
+    MaxCampaignSteps(u64),
+}
+
+impl Limit {
+    /// The limit's key in the configuration, e.g. `limits.max_duration_s`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::MaxDurationS(_) => "limits.max_duration_s",
+            Self::MaxSettleS(_) => "limits.max_settle_s",
+            Self::MaxStepsPerJob(_) => "limits.max_steps_per_job",
+            Self::MinSampleRateHz(_) => "limits.min_sample_rate_hz",
+            Self::MaxSampleRateHz(_) => "limits.max_sample_rate_hz",
+            Self::MaxChannels(_) => "limits.max_channels",
+            Self::MaxUploadSamples(_) => "limits.max_upload_samples",
+            Self::MaxCampaignRecords(_) => "limits.max_campaign_records",
+            Self::MaxCampaignSteps(_) => "limits.max_campaign_steps",
+        }
+    }
+
+    /// Its configured value, as the problem document's `limit` carries it.
+    pub fn value(self) -> f64 {
+        match self {
+            Self::MaxDurationS(v) | Self::MaxSettleS(v) | Self::MinSampleRateHz(v) | Self::MaxSampleRateHz(v) => v,
+            Self::MaxStepsPerJob(v) | Self::MaxCampaignSteps(v) => v as f64,
+            Self::MaxChannels(v) | Self::MaxUploadSamples(v) => v as f64,
+            Self::MaxCampaignRecords(v) => f64::from(v),
+        }
+    }
+}
+
+/// The first configured limit among `errors`, if any of them is a limit refusal.
+pub fn limit_of(errors: &[FieldError]) -> Option<Limit> {
+    errors.iter().find_map(|e| e.limit)
 }
 
 /// Collects every problem of a request so that all of them are reported at once (the first
 /// `MAX_FIELD_ERRORS`, then a count of the rest).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct FieldErrors {
     errors: Vec<FieldError>,
     /// Problems found past `MAX_FIELD_ERRORS`, counted but not kept.
@@ -37,8 +110,17 @@ impl FieldErrors {
 
     /// Records a problem at `pointer`.
     pub fn push(&mut self, pointer: impl Into<String>, message: impl Into<String>) {
+        self.push_error(FieldError::new(pointer.into(), message.into()));
+    }
+
+    /// Records a field beyond the configured `limit`.
+    pub fn push_over(&mut self, pointer: impl Into<String>, message: impl Into<String>, limit: Limit) {
+        self.push_error(FieldError::over(pointer.into(), message.into(), limit));
+    }
+
+    fn push_error(&mut self, error: FieldError) {
         if self.errors.len() < MAX_FIELD_ERRORS {
-            self.errors.push(FieldError { pointer: pointer.into(), message: message.into() });
+            self.errors.push(error);
         } else {
             self.dropped += 1;
         }
@@ -47,7 +129,7 @@ impl FieldErrors {
     /// Records every problem of `other` with `prefix` prepended to its pointer.
     pub fn extend_under(&mut self, prefix: &str, other: FieldErrors) {
         for e in other.errors {
-            self.push(format!("{prefix}{}", e.pointer), e.message);
+            self.push_error(FieldError { pointer: format!("{prefix}{}", e.pointer), ..e });
         }
         self.dropped += other.dropped;
     }
@@ -65,13 +147,10 @@ impl FieldErrors {
     /// The recorded problems, in the order found, ending with "... and N more" when some were dropped.
     pub fn into_vec(mut self) -> Vec<FieldError> {
         if self.dropped > 0 {
-            self.errors.push(FieldError {
-                pointer: String::new(),
-                message: format!(
-                    "... and {} more (only the first {MAX_FIELD_ERRORS} problems are listed)",
-                    self.dropped
-                ),
-            });
+            self.errors.push(FieldError::new(
+                String::new(),
+                format!("... and {} more (only the first {MAX_FIELD_ERRORS} problems are listed)", self.dropped),
+            ));
         }
         self.errors
     }
@@ -86,22 +165,33 @@ impl FieldErrors {
         if self.errors.is_empty() { Ok(value) } else { Err(self.into_vec()) }
     }
 
-    /// Checks that `value` is finite and within `[min, max]`, recording a problem otherwise.
-    pub fn check_range(&mut self, pointer: &str, value: f64, min: f64, max: f64, unit: &str) -> bool {
+    /// Checks that `value` is finite and within `[min, max]`, recording a problem otherwise; an end
+    /// that is a configured [`Limit`] is named on the problem when the value is beyond it.
+    pub fn check_range(
+        &mut self,
+        pointer: &str,
+        value: f64,
+        min: impl Into<Bound>,
+        max: impl Into<Bound>,
+        unit: &str,
+    ) -> bool {
+        let (min, max) = (min.into(), max.into());
         if !value.is_finite() {
             self.push(pointer, format!("must be a finite number, got {}", number(value)));
             false
-        } else if value < min || value > max {
-            self.push(
-                pointer,
-                format!(
-                    "{} is outside the allowed range [{}, {}]{}",
-                    with_unit(value, unit),
-                    number(min),
-                    number(max),
-                    unit_suffix(unit)
-                ),
+        } else if value < min.value() || value > max.value() {
+            let message = format!(
+                "{} is outside the allowed range [{}, {}]{}",
+                with_unit(value, unit),
+                number(min.value()),
+                number(max.value()),
+                unit_suffix(unit)
             );
+            let beyond = if value < min.value() { min } else { max };
+            match beyond {
+                Bound::Limit(limit) => self.push_over(pointer, message, limit),
+                Bound::Value(_) => self.push(pointer, message),
+            }
             false
         } else {
             true
@@ -109,19 +199,55 @@ impl FieldErrors {
     }
 
     /// Checks that `value` is finite and `> 0` and at most `max`.
-    pub fn check_positive(&mut self, pointer: &str, value: f64, max: f64, unit: &str) -> bool {
+    pub fn check_positive(&mut self, pointer: &str, value: f64, max: impl Into<Bound>, unit: &str) -> bool {
+        let max = max.into();
         if !value.is_finite() {
             self.push(pointer, format!("must be a finite number, got {}", number(value)));
             false
         } else if value <= 0.0 {
             self.push(pointer, format!("{} must be greater than 0", with_unit(value, unit)));
             false
-        } else if value > max {
-            self.push(pointer, format!("{} exceeds the limit of {}", with_unit(value, unit), with_unit(max, unit)));
+        } else if value > max.value() {
+            let message = format!("{} exceeds the limit of {}", with_unit(value, unit), with_unit(max.value(), unit));
+            match max {
+                Bound::Limit(limit) => self.push_over(pointer, message, limit),
+                Bound::Value(_) => self.push(pointer, message),
+            }
             false
         } else {
             true
         }
+    }
+}
+
+/// One end of an allowed range: a number the physics or the format sets, or a configured limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Bound {
+    /// A fixed number.
+    Value(f64),
+    /// A configured limit (its value is the bound).
+    Limit(Limit),
+}
+
+impl Bound {
+    /// The bound's number.
+    pub fn value(self) -> f64 {
+        match self {
+            Self::Value(v) => v,
+            Self::Limit(limit) => limit.value(),
+        }
+    }
+}
+
+impl From<f64> for Bound {
+    fn from(value: f64) -> Self {
+        Self::Value(value)
+    }
+}
+
+impl From<Limit> for Bound {
+    fn from(limit: Limit) -> Self {
+        Self::Limit(limit)
     }
 }
 

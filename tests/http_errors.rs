@@ -651,3 +651,37 @@ async fn design_md_example_is_accepted() {
     assert_eq!(job["request"]["fault"]["impact"], json!({"model": "none", "restitution": 0.6}), "{job}");
     server.shutdown().await;
 }
+
+#[tokio::test]
+async fn an_upload_over_max_upload_samples_is_refused_naming_the_limit() {
+    let mut config = test_config();
+    config.limits.max_upload_samples = 1000;
+    let server = start(config, sine_work(256, None)).await;
+    let signal: Vec<f64> = (0..1001).map(|i| (i as f64 * 0.3).sin()).collect();
+    let csv: String = signal.iter().map(|v| format!("{v}\n")).collect();
+    let query = "/v1/analyses?bearing=UER204&shaft_speed_rpm=2100&unit=m/s%5E2&sample_rate_hz=25600";
+    let raw = server.client.post(server.url(query)).header("content-type", "text/csv").body(csv).send().await.unwrap();
+    let json = server
+        .client
+        .post(server.url("/v1/analyses"))
+        .json(&json!({"bearing": {"designation": "UER204"}, "shaft_speed_rpm": 2100, "unit": "m/s^2", "sample_rate_hz": 25600,
+            "samples": signal}))
+        .send()
+        .await
+        .unwrap();
+    for response in [raw, json] {
+        assert_eq!(response.status(), 422);
+        let p: Value = response.json().await.unwrap();
+        assert_eq!(
+            (p["limit_name"].as_str(), p["limit"].as_f64()),
+            (Some("limits.max_upload_samples"), Some(1000.0)),
+            "{p}"
+        );
+        assert!(p["errors"][0]["message"].as_str().unwrap().contains("1001 samples"), "{p}");
+    }
+    // One sample fewer is analysed.
+    let fewer: String = signal[..1000].iter().map(|v| format!("{v}\n")).collect();
+    let r = server.client.post(server.url(query)).header("content-type", "text/csv").body(fewer).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    server.shutdown().await;
+}

@@ -180,10 +180,10 @@ impl BearingSpec {
                 resolved.entry = Some(entry);
                 errors.finish(resolved)
             }
-            (None, None) => Err(vec![FieldError {
-                pointer: String::new(),
-                message: "give a catalog `designation` (see GET /v1/bearings) or an explicit `geometry`".into(),
-            }]),
+            (None, None) => Err(vec![FieldError::new(
+                String::new(),
+                "give a catalog `designation` (see GET /v1/bearings) or an explicit `geometry`".into(),
+            )]),
             (Some(name), None) => match catalog::lookup(name) {
                 Some(entry) => Ok(ResolvedBearing {
                     designation: Some(entry.designation),
@@ -201,9 +201,7 @@ impl BearingSpec {
 
     fn resolve_geometry(spec: &GeometrySpec) -> Result<ResolvedBearing, Vec<FieldError>> {
         let geometry = spec.to_geometry().map_err(|errs| {
-            errs.into_iter()
-                .map(|e| FieldError { pointer: format!("/geometry{}", e.pointer), message: e.message })
-                .collect::<Vec<_>>()
+            errs.into_iter().map(|e| FieldError::new(format!("/geometry{}", e.pointer), e.message)).collect::<Vec<_>>()
         })?;
         Ok(ResolvedBearing {
             designation: None,
@@ -217,10 +215,10 @@ impl BearingSpec {
 }
 
 fn unknown_designation(name: &str) -> Vec<FieldError> {
-    vec![FieldError {
-        pointer: "/designation".into(),
-        message: format!("unknown bearing designation {}; GET /v1/bearings lists the catalog", quote(name)),
-    }]
+    vec![FieldError::new(
+        "/designation".into(),
+        format!("unknown bearing designation {}; GET /v1/bearings lists the catalog", quote(name)),
+    )]
 }
 
 #[cfg(test)]

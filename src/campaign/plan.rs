@@ -8,9 +8,9 @@ use super::pointer;
 use super::request::{Axis, CampaignRequest, Design, LifeSpec, Scale};
 use crate::model::evolution::StagedParams;
 use crate::model::random::SplitMix64;
-use crate::sim::normalize::SizeConfig;
+use crate::sim::config::SizeConfig;
 use crate::sim::{Limits, Simulation, SimulationRequest, SizeSpec, normalize};
-use crate::validation::{FieldError, number};
+use crate::validation::{FieldError, Limit, number};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -104,10 +104,8 @@ pub enum PlanError {
     OverLimit {
         /// What is over, pointing into the campaign request.
         errors: Vec<FieldError>,
-        /// The config key.
-        limit_name: &'static str,
-        /// Its value.
-        limit: f64,
+        /// The limit (its config key and value).
+        limit: Limit,
     },
 }
 
@@ -124,15 +122,17 @@ fn growth_seed(campaign_seed: u64) -> u64 {
 }
 
 fn invalid(pointer: impl Into<String>, message: impl Into<String>) -> PlanError {
-    PlanError::Invalid(vec![FieldError { pointer: pointer.into(), message: message.into() }])
+    PlanError::Invalid(vec![FieldError::new(pointer.into(), message.into())])
 }
 
 fn prefixed(prefix: &str, errors: &[FieldError], what: &str) -> Vec<FieldError> {
     errors
         .iter()
-        .map(|e| FieldError {
-            pointer: format!("{prefix}{}", e.pointer),
-            message: if what.is_empty() { e.message.clone() } else { format!("{what}: {}", e.message) },
+        .map(|e| {
+            FieldError::new(
+                format!("{prefix}{}", e.pointer),
+                if what.is_empty() { e.message.clone() } else { format!("{what}: {}", e.message) },
+            )
         })
         .collect()
 }
@@ -167,7 +167,7 @@ fn normalized_base(base: &SimulationRequest, limits: &Limits) -> Result<(Simulat
 fn levels(i: usize, axis: &Axis, base: &Value) -> Result<Levels, Vec<FieldError>> {
     let at = |field: &str| format!("/axes/{i}/{field}");
     let mut errors = Vec::new();
-    let mut refuse = |pointer: String, message: String| errors.push(FieldError { pointer, message });
+    let mut refuse = |pointer: String, message: String| errors.push(FieldError::new(pointer, message));
     if axis.pointer == "/preset" {
         refuse(at("pointer"), "a preset is applied once, to the base; vary its fields instead".into());
     } else if let Err(message) = pointer::set(&mut base.clone(), &axis.pointer, Value::Null) {
@@ -259,7 +259,7 @@ fn normalize_records(
                 failing += 1;
             }
             Err(message) => {
-                errors.push(FieldError { pointer: "/axes".into(), message: format!("{what}: {message}") });
+                errors.push(FieldError::new("/axes".into(), format!("{what}: {message}")));
                 failing += 1;
             }
         }
@@ -272,15 +272,15 @@ fn normalize_records(
 
 fn over_records(pointer: &str, records: u64, limits: &CampaignLimits) -> PlanError {
     PlanError::OverLimit {
-        errors: vec![FieldError {
-            pointer: pointer.into(),
-            message: format!(
+        errors: vec![FieldError::over(
+            pointer.into(),
+            format!(
                 "the campaign would have {records} records, over limits.max_campaign_records = {}",
                 limits.max_records
             ),
-        }],
-        limit_name: "limits.max_campaign_records",
-        limit: f64::from(limits.max_records),
+            Limit::MaxCampaignRecords(limits.max_records),
+        )],
+        limit: Limit::MaxCampaignRecords(limits.max_records),
     }
 }
 
@@ -297,17 +297,17 @@ fn finish(
     let output_samples = records.iter().fold(0u64, |n, s| n.saturating_add(s.config.timing.output_samples));
     if internal_steps > limits.max_total_steps {
         return Err(PlanError::OverLimit {
-            errors: vec![FieldError {
-                pointer: if life.is_some() { "/life".into() } else { "/axes".into() },
-                message: format!(
+            errors: vec![FieldError::over(
+                if life.is_some() { "/life".into() } else { "/axes".into() },
+                format!(
                     "the campaign's {} records need {internal_steps} solver steps in all, over \
                      limits.max_campaign_steps = {} (fewer records, shorter or slower-sampled signals)",
                     records.len(),
                     limits.max_total_steps
                 ),
-            }],
-            limit_name: "limits.max_campaign_steps",
-            limit: limits.max_total_steps as f64,
+                Limit::MaxCampaignSteps(limits.max_total_steps),
+            )],
+            limit: Limit::MaxCampaignSteps(limits.max_total_steps),
         });
     }
     let (failure_h, failure_mm) = match life {
@@ -334,10 +334,10 @@ fn sweep(
     let mut all_levels = Vec::new();
     for (i, axis) in axes.iter().enumerate() {
         if axes[..i].iter().any(|a| a.pointer == axis.pointer) {
-            errors.push(FieldError {
-                pointer: format!("/axes/{i}/pointer"),
-                message: format!("{} is varied by an earlier axis already", axis.pointer),
-            });
+            errors.push(FieldError::new(
+                format!("/axes/{i}/pointer"),
+                format!("{} is varied by an earlier axis already", axis.pointer),
+            ));
         }
         match levels(i, axis, &base_json) {
             Ok(l) => all_levels.push(l),
@@ -421,7 +421,7 @@ fn life_campaign(
     limits: &CampaignLimits,
 ) -> Result<CampaignPlan, PlanError> {
     let mut errors = Vec::new();
-    let mut refuse = |pointer: &str, message: String| errors.push(FieldError { pointer: pointer.into(), message });
+    let mut refuse = |pointer: &str, message: String| errors.push(FieldError::new(pointer.into(), message));
     if base.output.as_ref().is_some_and(|o| o.duration_s.is_some()) {
         refuse(
             "/base/output/duration_s",

@@ -241,14 +241,14 @@ fn report(args: &AnalyzeArgs, a: &Analysis) -> String {
     ));
     match &a.indicators.velocity {
         Some(v) => out.push_str(&format!(
-            "  velocity RMS {:.0}-{:.0} Hz {:.3} mm/s: ISO 10816-3 zone {:?} for {:?}, {:?} support ({})\n\n",
+            "  velocity RMS {:.0}-{:.0} Hz {:.3} mm/s: ISO 20816-3 zone {:?} for {:?}, {:?} support ({})\n\n",
             v.band.low_hz,
             v.band.high_hz,
             v.rms_mm_s,
-            v.iso_10816_3.zone,
-            v.iso_10816_3.machine_group,
-            v.iso_10816_3.support,
-            v.iso_10816_3.zone_meaning
+            v.iso_20816_3.zone,
+            v.iso_20816_3.machine_group,
+            v.iso_20816_3.support,
+            v.iso_20816_3.zone_meaning
         )),
         None => out.push_str("  velocity RMS: not available (Nyquist below 10 Hz)\n\n"),
     }

@@ -15,6 +15,7 @@ use crate::jobs::{Admission, JobMetrics, JobQueue, Registry, Runner, RunnerConfi
 use crate::store::{
     CampaignId, CampaignQuery, CampaignRecord, CampaignTally, DEFAULT_TENANT, Retention, SqliteStore, Store,
 };
+use crate::validation::{limit_of, number};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -92,12 +93,13 @@ fn default_config() -> Result<Config, String> {
 /// The refusal of a plan, one line per field.
 fn plan_refusal(e: PlanError) -> Vec<String> {
     let (errors, limit) = match e {
-        PlanError::Invalid(errors) | PlanError::Simulations { errors, .. } => (errors, None),
-        PlanError::OverLimit { errors, limit_name, limit } => (errors, Some((limit_name, limit))),
+        PlanError::Invalid(errors) => (errors, None),
+        PlanError::Simulations { errors, causes } => (errors, limit_of(&causes)),
+        PlanError::OverLimit { errors, limit } => (errors, Some(limit)),
     };
     let mut lines: Vec<String> = errors.iter().map(|e| field_line(e, None)).collect();
-    if let Some((name, value)) = limit {
-        lines.push(format!("the campaign exceeds {name} = {value} (the service's default limit)"));
+    if let Some(limit) = limit {
+        lines.push(format!("the campaign exceeds {} = {} (the service's limit)", limit.name(), number(limit.value())));
     }
     lines
 }

@@ -8,8 +8,8 @@ use crate::http::Problem;
 use crate::http::series::{CsvEncoder, Encoder, NdjsonEncoder, Selection, StreamEnd};
 use crate::jobs::RunError;
 use crate::jobs::simulation::run_error;
-use crate::sim::{self, Chunk, Flow, Limits, RunSummary, SimError, Simulation, SimulationRequest};
-use crate::validation::FieldError;
+use crate::sim::{self, Chunk, Flow, RunSummary, SimError, Simulation, SimulationRequest};
+use crate::validation::{FieldError, number};
 use json_document::JsonDocument;
 use std::fs::File;
 use std::io::{IsTerminal, Read, Write};
@@ -125,16 +125,28 @@ fn load(args: &SimulateArgs) -> Result<Simulation, Vec<String>> {
             _ => request.preset = Some(name.clone()),
         }
     }
-    sim::normalize(&request, &Limits::default()).map_err(|errors| errors.iter().map(|e| field_line(e, None)).collect())
+    // The service's limits as `spall serve` loads them (embedded defaults, SPALL_LIMITS__* variables).
+    let limits = crate::config::Config::load(None)
+        .map_err(|e| vec![format!("the embedded configuration does not load: {e}")])?
+        .limits
+        .simulation_limits();
+    sim::normalize(&request, &limits).map_err(|errors| errors.iter().map(|e| field_line(e, None)).collect())
 }
 
 /// One field error as `pointer: message`; a document-level error names its source instead.
+/// A field beyond a configured limit names it (`limits.max_duration_s = 20`) unless its message does.
 pub(super) fn field_line(e: &FieldError, source: Option<&str>) -> String {
-    match (e.pointer.is_empty(), source) {
+    let line = match (e.pointer.is_empty(), source) {
         (false, _) => format!("{}: {}", e.pointer, e.message),
         (true, Some("-")) => format!("request on stdin: {}", e.message),
         (true, Some(path)) => format!("{path}: {}", e.message),
         (true, None) => e.message.clone(),
+    };
+    match e.limit {
+        Some(limit) if !e.message.contains(limit.name()) => {
+            format!("{line} ({} = {})", limit.name(), number(limit.value()))
+        }
+        _ => line,
     }
 }
 

@@ -5,7 +5,7 @@ use crate::auth::KeyRejection;
 use crate::jobs::SubmitError;
 use crate::signal::SignalError;
 use crate::store::{JobId, JobStatus, Role, StoreError};
-use crate::validation::FieldError;
+use crate::validation::{FieldError, Limit, limit_of};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
@@ -19,14 +19,12 @@ pub enum ApiError {
     #[error("{} field(s) invalid", .0.len())]
     Validation(Vec<FieldError>),
     /// Fields go beyond a configured limit (duration, steps, sample rate, channels, upload samples).
-    #[error("{} field(s) beyond {limit_name}", errors.len())]
+    #[error("{} field(s) beyond {}", errors.len(), limit.name())]
     OverLimit {
         /// The fields at fault.
         errors: Vec<FieldError>,
-        /// The config key of the limit.
-        limit_name: &'static str,
-        /// Its value.
-        limit: f64,
+        /// The limit (its config key and value).
+        limit: Limit,
     },
     /// A query or path parameter does not parse.
     #[error("{}", .0.message)]
@@ -236,9 +234,9 @@ impl ApiError {
                     },
                 )
             },
-            Self::OverLimit { errors, limit_name, limit } => Problem {
-                limit_name: Some((*limit_name).into()),
-                limit: Some(*limit),
+            Self::OverLimit { errors, limit } => Problem {
+                limit_name: Some(limit.name().into()),
+                limit: Some(limit.value()),
                 ..Self::Validation(errors.clone()).problem()
             },
             Self::InvalidParameter(e) => Problem {
@@ -263,10 +261,10 @@ impl ApiError {
             Self::CampaignNotFound(_) => Problem::new("not-found", "No such campaign", status, detail),
             Self::CampaignGone(_) => Problem::new("gone", "The campaign is gone", status, detail),
             Self::BearingNotFound(_) => Problem {
-                errors: vec![FieldError {
-                    pointer: "/designation".into(),
-                    message: "not in the catalog; GET /v1/bearings lists it".into(),
-                }],
+                errors: vec![FieldError::new(
+                    "/designation".into(),
+                    "not in the catalog; GET /v1/bearings lists it".into(),
+                )],
                 ..Problem::new("not-found", "No such bearing", status, detail)
             },
             Self::RouteNotFound(_) => Problem::new("not-found", "No such resource", status, detail),
@@ -333,7 +331,7 @@ impl ApiError {
     /// (the caller maps the signal's parameter name to where it sits in the request), else `Unanalysable`.
     pub fn from_signal(error: &SignalError, pointer: Option<String>) -> Self {
         match pointer {
-            Some(pointer) => Self::Validation(vec![FieldError { pointer, message: error.to_string() }]),
+            Some(pointer) => Self::Validation(vec![FieldError::new(pointer, error.to_string())]),
             None => Self::Unanalysable(error.to_string()),
         }
     }
@@ -363,6 +361,15 @@ impl From<StoreError> for ApiError {
 }
 
 impl ApiError {
+    /// A request's field errors: a limit refusal, naming the limit, when one of them went beyond a
+    /// configured limit; otherwise a validation problem.
+    pub fn refusal(errors: Vec<FieldError>) -> Self {
+        match limit_of(&errors) {
+            Some(limit) => Self::OverLimit { errors, limit },
+            None => Self::Validation(errors),
+        }
+    }
+
     /// A refused submission; `draining_retry_after_s` is what a client is told to wait when shutdown began.
     pub fn from_submit(e: SubmitError, draining_retry_after_s: u64) -> Self {
         match e {

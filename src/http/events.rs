@@ -10,12 +10,63 @@
 use super::problem::Problem;
 use crate::store::{ChunkRead, JobId, JobStatus, SeriesEnd, Store, StoreError};
 use axum::response::sse::Event;
-use serde_json::json;
+use serde::Serialize;
 use std::convert::Infallible;
 use std::sync::Arc;
 use tokio::sync::mpsc;
 
 type Sender = mpsc::Sender<Result<Event, Infallible>>;
+
+/// The data of a `chunk` event: a chunk of the signal is stored (fetch it from `/series`).
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct ChunkEvent {
+    /// The chunk's index, from 0 (its event id is index + 1).
+    pub index: u64,
+    /// Its first sample (from the start of the output).
+    pub start_sample: u64,
+    /// Samples per channel in it.
+    pub samples: usize,
+}
+
+/// The data of a `progress` event: the job's status and progress changed.
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct ProgressEvent {
+    /// The job's status.
+    pub status: JobStatus,
+    /// Fraction done, 0 to 1.
+    pub progress: f64,
+    /// Estimated seconds to completion, once running.
+    pub eta_s: Option<f64>,
+    /// The attempt running (from 1; a job rescued from a lost instance starts again).
+    pub attempt: u32,
+}
+
+/// The data of a `done` event: the stream's end for a job that succeeded or was cancelled.
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct DoneEvent {
+    /// The job's final status.
+    pub status: JobStatus,
+    /// Samples per channel the signal holds.
+    pub samples: u64,
+    /// Chunks the signal holds.
+    pub chunks: u64,
+}
+
+/// The data of an `error` event: the job failed (or vanished), as a problem document.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct ErrorEvent {
+    /// What went wrong.
+    #[serde(flatten)]
+    pub problem: Problem,
+    /// Samples per channel stored before the failure, when the job failed while running.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub samples: Option<u64>,
+}
+
+/// An event named `name` with `id` and `data` as JSON.
+fn event(name: &str, id: u64, data: &impl Serialize) -> Event {
+    Event::default().event(name).id(id.to_string()).data(serde_json::to_string(data).unwrap_or_default())
+}
 
 /// The largest event id the events stream of job `id` can have sent by now: the last chunk's, or `done`'s
 /// (chunk count + 1) once the job ended.
@@ -55,11 +106,9 @@ pub async fn follow_events(
             match store.read_chunk(id, next_chunk).await {
                 Ok(ChunkRead::Chunk(chunk)) => {
                     let data =
-                        json!({"index": chunk.index, "start_sample": chunk.start_sample, "samples": chunk.len()});
-                    let event =
-                        Event::default().event("chunk").id((chunk.index + 1).to_string()).data(data.to_string());
+                        ChunkEvent { index: chunk.index, start_sample: chunk.start_sample, samples: chunk.len() };
                     drop(chunk);
-                    if tx.send(Ok(event)).await.is_err() {
+                    if tx.send(Ok(event("chunk", data.index + 1, &data))).await.is_err() {
                         return;
                     }
                     next_chunk += 1;
@@ -72,10 +121,13 @@ pub async fn follow_events(
         let progress_key = (record.status, (record.progress * 1e4).round() as u64, record.attempt);
         if last_progress != Some(progress_key) {
             last_progress = Some(progress_key);
-            let data = json!({"status": record.status, "progress": record.progress, "eta_s": record.eta_s,
-                "attempt": record.attempt});
-            let event = Event::default().event("progress").id(next_chunk.to_string()).data(data.to_string());
-            if tx.send(Ok(event)).await.is_err() {
+            let data = ProgressEvent {
+                status: record.status,
+                progress: record.progress,
+                eta_s: record.eta_s,
+                attempt: record.attempt,
+            };
+            if tx.send(Ok(event("progress", next_chunk, &data))).await.is_err() {
                 return;
             }
         }
@@ -94,23 +146,17 @@ pub async fn follow_events(
                     return;
                 }
             };
-            let id_text = (chunks + 1).to_string();
-            let event = match end {
+            let last = match end {
                 SeriesEnd::Failed { failure, samples } => {
                     let problem =
                         Problem { instance: Some(format!("/v1/simulations/{id}")), ..Problem::from_failure(&failure) };
-                    let mut data = serde_json::to_value(&problem).unwrap_or_default();
-                    if let Some(map) = data.as_object_mut() {
-                        map.insert("samples".into(), samples.into());
-                    }
-                    Event::default().event("error").id(id_text).data(data.to_string())
+                    event("error", chunks + 1, &ErrorEvent { problem, samples: Some(samples) })
                 }
-                SeriesEnd::Complete { samples } | SeriesEnd::Cancelled { samples } => Event::default()
-                    .event("done")
-                    .id(id_text)
-                    .data(json!({"status": record.status, "samples": samples, "chunks": chunks}).to_string()),
+                SeriesEnd::Complete { samples } | SeriesEnd::Cancelled { samples } => {
+                    event("done", chunks + 1, &DoneEvent { status: record.status, samples, chunks })
+                }
             };
-            let _ = tx.send(Ok(event)).await;
+            let _ = tx.send(Ok(last)).await;
             return;
         }
         if *closing.borrow_and_update() {
@@ -124,5 +170,48 @@ pub async fn follow_events(
 }
 
 fn error_event(problem: &Problem, id: u64) -> Event {
-    Event::default().event("error").id(id.to_string()).data(serde_json::to_string(problem).unwrap_or_default())
+    event("error", id, &ErrorEvent { problem: problem.clone(), samples: None })
+}
+
+/// Documents the event stream of `GET /v1/simulations/{id}/events` in `doc`: each event is an object
+/// of `event`, `id` and `data` (the way OpenAPI 3.1 tools read `text/event-stream`), whose `data` is a
+/// JSON document of the event's own schema (`contentMediaType` + `contentSchema`).
+pub fn document_stream(doc: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::{RefOr, Schema};
+    let frame = |name: &str, data: &str, what: &str| {
+        serde_json::json!({
+            "type": "object",
+            "description": what,
+            "required": ["event", "id", "data"],
+            "properties": {
+                "event": {"type": "string", "enum": [name]},
+                "id": {"type": "string", "pattern": "^[0-9]+$"},
+                "data": {
+                    "type": "string",
+                    "contentMediaType": "application/json",
+                    "contentSchema": {"$ref": format!("#/components/schemas/{data}")},
+                },
+            },
+        })
+    };
+    let stream = serde_json::json!({"oneOf": [
+        frame("chunk", "ChunkEvent", "A chunk is stored; id = index + 1"),
+        frame("progress", "ProgressEvent", "The status or progress changed; id = the last chunk's id"),
+        frame("done", "DoneEvent", "The job succeeded or was cancelled; id = chunks + 1; the stream ends"),
+        frame("error", "ErrorEvent", "The job failed or vanished; id = chunks + 1; the stream ends"),
+    ]});
+    let Ok(schema) = serde_json::from_value::<RefOr<Schema>>(stream) else { return };
+    let content = doc
+        .paths
+        .paths
+        .get_mut("/v1/simulations/{id}/events")
+        .and_then(|item| item.get.as_mut())
+        .and_then(|operation| operation.responses.responses.get_mut("200"))
+        .and_then(|response| match response {
+            RefOr::T(response) => response.content.get_mut("text/event-stream"),
+            RefOr::Ref(_) => None,
+        });
+    if let Some(RefOr::T(content)) = content {
+        content.schema = Some(schema);
+    }
 }

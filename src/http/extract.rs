@@ -32,7 +32,7 @@ pub async fn read_body(req: Request) -> Result<Bytes, ApiError> {
         if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
             ApiError::PayloadTooLarge { limit }
         } else {
-            ApiError::MalformedBody(FieldError { pointer: String::new(), message: rejection.body_text() })
+            ApiError::MalformedBody(FieldError::new(String::new(), rejection.body_text()))
         }
     })
 }
@@ -64,10 +64,10 @@ pub fn parse_json_body<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError>
     })?;
     // serde lets a struct come from an array (`[]` would pass as `{}`): request documents are objects.
     if bytes.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
-        return Err(ApiError::Validation(vec![FieldError {
-            pointer: String::new(),
-            message: "the request body must be a JSON object".into(),
-        }]));
+        return Err(ApiError::Validation(vec![FieldError::new(
+            String::new(),
+            "the request body must be a JSON object".into(),
+        )]));
     }
     Ok(value)
 }
@@ -148,10 +148,10 @@ pub fn parse_query<T: QueryParams>(query: &str) -> Result<T, ApiError> {
     let pairs: Vec<(String, String)> = form_urlencoded::parse(query.as_bytes()).into_owned().collect();
     let mut seen = std::collections::HashSet::new();
     if let Some((name, _)) = pairs.iter().find(|(name, _)| !seen.insert(name.as_str())) {
-        return Err(ApiError::InvalidParameter(FieldError {
-            pointer: format!("/{name}"),
-            message: format!("{name} is given more than once; give it once"),
-        }));
+        return Err(ApiError::InvalidParameter(FieldError::new(
+            format!("/{name}"),
+            format!("{name} is given more than once; give it once"),
+        )));
     }
     let de = serde_urlencoded::Deserializer::new(form_urlencoded::parse(query.as_bytes()));
     serde_path_to_error::deserialize(de).map_err(|e| {
@@ -159,17 +159,17 @@ pub fn parse_query<T: QueryParams>(query: &str) -> Result<T, ApiError> {
         let message = e.into_inner().to_string();
         // serde names an unknown field in backquotes: `unknown field `colour`, expected one of ...`.
         if let Some(unknown) = message.strip_prefix("unknown field `").and_then(|rest| rest.split('`').next()) {
-            return ApiError::InvalidParameter(FieldError { pointer: format!("/{unknown}"), message });
+            return ApiError::InvalidParameter(FieldError::new(format!("/{unknown}"), message));
         }
         if path == "." || path.is_empty() {
-            return ApiError::InvalidParameter(FieldError { pointer: String::new(), message });
+            return ApiError::InvalidParameter(FieldError::new(String::new(), message));
         }
         let value = pairs.iter().find(|(name, _)| *name == path).map_or("", |(_, v)| v.as_str());
         let message = match T::expects(&path) {
             Some(expects) => format!("{path} must be {expects}; got {value:?}"),
             None => format!("{path}={value:?} cannot be read: {message}"),
         };
-        ApiError::Validation(vec![FieldError { pointer: format!("/{path}"), message }])
+        ApiError::Validation(vec![FieldError::new(format!("/{path}"), message)])
     })
 }
 
@@ -184,18 +184,18 @@ pub const MAX_PAGE: usize = 100;
 pub fn page(limit: Option<usize>, cursor: Option<&str>) -> Result<(usize, Option<uuid::Uuid>), ApiError> {
     let limit = limit.unwrap_or(DEFAULT_PAGE);
     if !(1..=MAX_PAGE).contains(&limit) {
-        return Err(ApiError::Validation(vec![FieldError {
-            pointer: "/limit".into(),
-            message: format!("limit must be an integer in 1..={MAX_PAGE}; got {limit}"),
-        }]));
+        return Err(ApiError::Validation(vec![FieldError::new(
+            "/limit".into(),
+            format!("limit must be an integer in 1..={MAX_PAGE}; got {limit}"),
+        )]));
     }
     let cursor = match cursor {
         None => None,
         Some(text) => Some(uuid::Uuid::parse_str(text).map_err(|_| {
-            ApiError::Validation(vec![FieldError {
-                pointer: "/cursor".into(),
-                message: format!("{text:?} is not a cursor: pass the next_cursor of a previous page"),
-            }])
+            ApiError::Validation(vec![FieldError::new(
+                "/cursor".into(),
+                format!("{text:?} is not a cursor: pass the next_cursor of a previous page"),
+            )])
         })?),
     };
     Ok((limit, cursor))
@@ -208,10 +208,10 @@ pub fn page_expects(name: &str) -> Option<String> {
 
 pub fn parse_job_id(text: &str) -> Result<JobId, ApiError> {
     JobId::parse_str(text).map_err(|_| {
-        ApiError::InvalidParameter(FieldError {
-            pointer: "/id".into(),
-            message: format!("{text:?} is not a simulation id (a UUID such as 0190b2f4-8c1e-7cc0-a2b5-7f3e1d9c4a10)"),
-        })
+        ApiError::InvalidParameter(FieldError::new(
+            "/id".into(),
+            format!("{text:?} is not a simulation id (a UUID such as 0190b2f4-8c1e-7cc0-a2b5-7f3e1d9c4a10)"),
+        ))
     })
 }
 

@@ -5,7 +5,6 @@ pub mod auth;
 pub mod error;
 pub mod events;
 pub mod extract;
-pub mod limits;
 pub mod metrics;
 pub mod middleware;
 pub mod problem;
@@ -57,9 +56,11 @@ use utoipa_axum::routes;
         (name = "operations", description = "Health, readiness, metrics, this document"),
         (name = "keys", description = "API keys (admin): create, list, revoke"),
     ),
-    // SeriesFormat and PlotKind are referenced by query parameters, which utoipa does not collect on its own.
+    // SeriesFormat and PlotKind are referenced by query parameters, and the events' data by the event
+    // stream's schema (`events::document_stream`), which utoipa does not collect on its own.
     components(schemas(Problem, crate::validation::FieldError, series::SeriesFormat, routes::plots::PlotKind,
-        routes::campaigns::ManifestFormat, routes::campaigns::TrendFormat, routes::dataset::DatasetFormat))
+        routes::campaigns::ManifestFormat, routes::campaigns::TrendFormat, routes::dataset::DatasetFormat,
+        events::ChunkEvent, events::ProgressEvent, events::DoneEvent, events::ErrorEvent))
 )]
 struct ApiDoc;
 
@@ -96,6 +97,7 @@ fn documented_routes() -> (Router<AppState>, utoipa::openapi::OpenApi) {
 pub fn openapi() -> utoipa::openapi::OpenApi {
     let mut doc = documented_routes().1;
     auth::document_security(&mut doc);
+    events::document_stream(&mut doc);
     doc
 }
 

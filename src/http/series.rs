@@ -82,18 +82,17 @@ impl Selection {
             Some(list) => {
                 for name in list.split(',').map(str::trim) {
                     match plan.channels.iter().position(|c| c == name) {
-                        Some(i) if indices.contains(&i) => errors.push(FieldError {
-                            pointer: "/channels".into(),
-                            message: format!("{name} is listed twice"),
-                        }),
+                        Some(i) if indices.contains(&i) => {
+                            errors.push(FieldError::new("/channels".into(), format!("{name} is listed twice")))
+                        }
                         Some(i) => indices.push(i),
-                        None => errors.push(FieldError {
-                            pointer: "/channels".into(),
-                            message: format!(
+                        None => errors.push(FieldError::new(
+                            "/channels".into(),
+                            format!(
                                 "{name:?} is not a channel of this simulation; it has {}",
                                 plan.channels.join(", ")
                             ),
-                        }),
+                        )),
                     }
                 }
             }
@@ -103,10 +102,10 @@ impl Selection {
         let mut check_time = |name: &str, v: Option<f64>| -> Option<f64> {
             let v = v?;
             if !v.is_finite() || v < 0.0 || v > duration {
-                errors.push(FieldError {
-                    pointer: format!("/{name}"),
-                    message: format!("{v} s is outside the signal, [0, {duration}] s"),
-                });
+                errors.push(FieldError::new(
+                    format!("/{name}"),
+                    format!("{v} s is outside the signal, [0, {duration}] s"),
+                ));
                 return None;
             }
             Some(v)
@@ -116,7 +115,7 @@ impl Selection {
         if let (Some(a), Some(b)) = (start, stop)
             && b <= a
         {
-            errors.push(FieldError { pointer: "/end_s".into(), message: format!("{b} s is not after start_s {a} s") });
+            errors.push(FieldError::new("/end_s".into(), format!("{b} s is not after start_s {a} s")));
         }
         if !errors.is_empty() {
             return Err(ApiError::Validation(errors));

@@ -4,6 +4,7 @@
 use super::error::ApiError;
 use crate::signal::analysis::MAX_HARMONICS;
 use crate::signal::{AnalysisOptions, SpectrumKind};
+use crate::sim::request::{Channel, SpeedProfileSpec};
 use crate::store::{JobId, JobRecord};
 use crate::validation::FieldError;
 use axum::body::Bytes;
@@ -11,9 +12,6 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::sync::Mutex;
 use utoipa::IntoParams;
-
-/// The unit of the channels a spectrum analyses.
-const ACCELERATION_UNIT: &str = "m/s^2";
 
 /// Query of the spectrum endpoint.
 #[derive(Debug, Clone, Default, Deserialize, IntoParams)]
@@ -23,8 +21,7 @@ pub struct SpectrumParams {
     /// `envelope` (the squared-envelope spectrum; the default at constant speed), `fft` (the amplitude
     /// spectrum), `order_envelope` (the envelope resampled in shaft angle, in orders; the default when
     /// the job's speed varies) or `order` (the signal resampled in angle).
-    #[param(value_type = Option<SpectrumKind>)]
-    pub kind: Option<String>,
+    pub kind: Option<SpectrumKind>,
     /// The acceleration channel to analyse (default `accel_y` when the job has it, else `accel_x`).
     pub channel: Option<String>,
     /// Lower edge of the envelope band (Hz); give it with `band_high_hz`. Default: the job's
@@ -41,7 +38,11 @@ pub struct SpectrumParams {
 
 impl super::extract::QueryParams for SpectrumParams {
     fn expects(name: &str) -> Option<String> {
-        (name == "harmonics").then(|| format!("an integer in 1..={MAX_HARMONICS}"))
+        match name {
+            "harmonics" => Some(format!("an integer in 1..={MAX_HARMONICS}")),
+            "kind" => Some("a spectrum kind: envelope, fft, order or order_envelope".into()),
+            _ => None,
+        }
     }
 }
 
@@ -74,8 +75,23 @@ pub enum BandOrigin {
     Kurtogram,
 }
 
+/// Whether the job's speed varies (its request's speed profile is not `constant`): its spectra are
+/// then in orders by default.
+pub fn speed_varies(record: &JobRecord) -> bool {
+    record
+        .request
+        .pointer("/operating/speed_profile")
+        .and_then(|profile| SpeedProfileSpec::deserialize(profile).ok())
+        .is_some_and(|profile| !matches!(profile, SpeedProfileSpec::Constant))
+}
+
+/// Whether a job's channel (by name) is an acceleration, the only kind spectra analyse.
+fn is_acceleration(name: &str) -> bool {
+    Channel::from_name(name).is_some_and(Channel::is_acceleration)
+}
+
 fn field(pointer: &str, message: String) -> FieldError {
-    FieldError { pointer: pointer.into(), message }
+    FieldError::new(pointer.into(), message)
 }
 
 /// Checks every parameter against the job's plan; all problems are reported together.
@@ -83,33 +99,14 @@ pub fn validate(params: &SpectrumParams, record: &JobRecord) -> Result<SpectrumR
     let plan = &record.plan;
     let nyquist = plan.sample_rate_hz / 2.0;
     let mut errors = Vec::new();
-    // Read here rather than by serde so an unknown kind is a 422 naming the choices, like the other values.
-    let variable_speed = record
-        .request
-        .pointer("/operating/speed_profile/kind")
-        .and_then(|k| k.as_str())
-        .is_some_and(|k| k != "constant");
-    let kind = match params.kind.as_deref() {
+    let variable_speed = speed_varies(record);
+    let kind = match params.kind {
+        Some(kind) => kind,
         None if variable_speed => SpectrumKind::OrderEnvelope,
-        None | Some("envelope") => SpectrumKind::Envelope,
-        Some("fft") => SpectrumKind::Fft,
-        Some("order") => SpectrumKind::Order,
-        Some("order_envelope") => SpectrumKind::OrderEnvelope,
-        Some(other) => {
-            errors.push(field(
-                "/kind",
-                format!("{other:?} is not a spectrum kind: envelope, fft, order or order_envelope"),
-            ));
-            SpectrumKind::Envelope
-        }
+        None => SpectrumKind::Envelope,
     };
-    let acceleration: Vec<&str> = plan
-        .channels
-        .iter()
-        .zip(&plan.units)
-        .filter(|(_, unit)| unit.as_str() == ACCELERATION_UNIT)
-        .map(|(c, _)| c.as_str())
-        .collect();
+    let acceleration: Vec<&str> =
+        plan.channels.iter().zip(&plan.units).filter(|(c, _)| is_acceleration(c)).map(|(c, _)| c.as_str()).collect();
     let channel = match &params.channel {
         Some(c) => Some(c.clone()),
         None if acceleration.contains(&"accel_y") => Some("accel_y".into()),
@@ -117,13 +114,14 @@ pub fn validate(params: &SpectrumParams, record: &JobRecord) -> Result<SpectrumR
     };
     let channel_index = match &channel {
         Some(name) => match plan.channels.iter().position(|c| c == name) {
-            Some(i) if plan.units[i] == ACCELERATION_UNIT => Some(i),
+            Some(i) if is_acceleration(name) => Some(i),
             Some(i) => {
                 errors.push(field(
                     "/channel",
                     format!(
-                        "{name} is in {}; spectra analyse acceleration channels ({ACCELERATION_UNIT}): {}",
+                        "{name} is in {}; spectra analyse acceleration channels ({}): {}",
                         plan.units[i],
+                        Channel::AccelX.unit(),
                         if acceleration.is_empty() {
                             "this simulation has none".into()
                         } else {
@@ -417,8 +415,7 @@ mod tests {
         assert_eq!(pointers(SpectrumParams { channel: Some("vel_x".into()), ..Default::default() }), ["/channel"]);
         assert_eq!(pointers(SpectrumParams { harmonics: Some(0), ..Default::default() }), ["/harmonics"]);
         assert_eq!(pointers(SpectrumParams { harmonics: Some(21), ..Default::default() }), ["/harmonics"]);
-        assert_eq!(pointers(SpectrumParams { kind: Some("wavelet".into()), ..Default::default() }), ["/kind"]);
-        let fft = SpectrumParams { kind: Some("fft".into()), ..Default::default() };
+        let fft = SpectrumParams { kind: Some(SpectrumKind::Fft), ..Default::default() };
         assert_eq!(validate(&fft, &record()).unwrap().kind, SpectrumKind::Fft);
     }
 

@@ -16,8 +16,7 @@ use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use utoipa::ToSchema;
 
-/// Largest chunk a job emits (samples per channel), whatever the configuration says.
-pub const MAX_CHUNK_SAMPLES: usize = 1 << 20;
+use crate::sim::run::MAX_CHUNK_SAMPLES;
 
 /// Builds the work of a validated simulation emitting chunks of the given size: `sim::run` in the
 /// service, a stand-in in tests.

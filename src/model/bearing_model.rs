@@ -3,7 +3,7 @@
 use super::defect::{DefectShape, PivotPath};
 use super::edge::EdgeLaw;
 use super::error::ModelError;
-use super::params::{DefectLocation, DefectProfile, ImpactModel, ImpactModelKind, ModelParams};
+use super::params::{DefectLocation, DefectProfile, ImpactModel, ModelParams};
 use super::slip::Slip;
 use super::system::{BearingSystem, Constants, DefectRuntime};
 use crate::bearing::{ContactStiffness, contact_stiffness};
@@ -194,12 +194,10 @@ impl BearingModel {
         self.constants.cage_rate
     }
 
-    /// The impact model in use: `edge` only when asked for on a raceway defect.
-    pub fn impact_model(&self) -> ImpactModelKind {
-        match &self.defect {
-            Some((_, Some(_))) => ImpactModelKind::Edge,
-            _ => ImpactModelKind::None,
-        }
+    /// Whether balls meet the defect's edges in contact (the `edge` impact model): only when
+    /// asked for on a raceway defect.
+    pub fn has_edge_contacts(&self) -> bool {
+        matches!(&self.defect, Some((_, Some(_))))
     }
 
     /// The edge Hertz constant K_e (N/m^1.5) with the `edge` model.
@@ -281,7 +279,7 @@ mod tests {
         let k = m.contact_stiffness();
         assert!((k.outer_n_per_m1_5 / 2.7147e10 - 1.0).abs() < 5e-3);
         assert_eq!(m.edge_stiffness_n_per_m1_5(), Some(0.5 * k.outer_n_per_m1_5));
-        assert_eq!(m.impact_model(), ImpactModelKind::Edge);
+        assert!(m.has_edge_contacts());
         // FTF = 13.488 Hz at 2100 rpm
         assert!((m.cage_speed_rad_per_s() / (2.0 * std::f64::consts::PI) - 13.488).abs() < 1e-3);
         assert_eq!(m.dofs(), 10);
@@ -289,6 +287,6 @@ mod tests {
         p.defect = Some(DefectParams::inner(0.3e-3).with_edge_impact());
         let m = BearingModel::new(p).unwrap();
         assert_eq!(m.edge_stiffness_n_per_m1_5(), Some(0.5 * m.contact_stiffness().inner_n_per_m1_5));
-        assert_eq!(BearingModel::new(uer204()).unwrap().impact_model(), ImpactModelKind::None);
+        assert!(!BearingModel::new(uer204()).unwrap().has_edge_contacts());
     }
 }

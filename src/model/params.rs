@@ -70,25 +70,6 @@ pub enum ImpactModel {
     },
 }
 
-/// Which impact model a run used, for reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ImpactModelKind {
-    /// The depth profile only.
-    None,
-    /// Edge contacts.
-    Edge,
-}
-
-impl ImpactModelKind {
-    /// The name used in requests and reports.
-    pub fn name(self) -> &'static str {
-        match self {
-            ImpactModelKind::None => "none",
-            ImpactModelKind::Edge => "edge",
-        }
-    }
-}
-
 /// A local defect: where, how deep, how long (possibly growing) and how balls meet it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DefectParams {

@@ -613,24 +613,12 @@ impl BearingSystem {
             return;
         }
         let rates = &self.cage.rate;
-        let centre = match d.shape.location {
+        // Where the defect's centre is and how fast its race turns: the outer race stands still, the
+        // inner race turns with the shaft; a ball defect meets both races, once each per spin.
+        let (centre, cos_d, sin_d, race_rate, on_ring) = match d.shape.location {
             DefectLocation::Outer { angle_rad } => {
                 let (sin_d, cos_d) = d.centre_sin_cos;
-                let (cos, sin) = (&angles.cos[..n], &angles.sin[..n]);
-                for j in 0..n {
-                    // A cheap dot product screens the balls; the few candidates get the exact angle.
-                    if cos[j] * cos_d + sin[j] * sin_d > d.candidate_cos {
-                        let rel = wrap_angle(angles.angle[j] - angle_rad);
-                        if rel.abs() <= instant.half_span_rad {
-                            let (h, h_rate) = d.shape.sink(&instant, rel, rates[j]);
-                            f.sink_outer[j] = h;
-                            f.sink_outer_rate[j] = h_rate;
-                            f.span_position[j] = rel / instant.half_span_rad;
-                            f.touched.push(j);
-                        }
-                    }
-                }
-                angle_rad
+                (angle_rad, cos_d, sin_d, 0.0, false)
             }
             DefectLocation::Inner { angle_rad } => {
                 let (centre, cos_d, sin_d) = if variable {
@@ -639,20 +627,7 @@ impl BearingSystem {
                     let (_, cos_d, sin_d) = d.centre_phase.update(t);
                     (angle_rad + k.shaft_rate * t, cos_d, sin_d)
                 };
-                let (cos, sin) = (&angles.cos[..n], &angles.sin[..n]);
-                for j in 0..n {
-                    if cos[j] * cos_d + sin[j] * sin_d > d.candidate_cos {
-                        let rel = wrap_angle(angles.angle[j] - centre);
-                        if rel.abs() <= instant.half_span_rad {
-                            let (h, h_rate) = d.shape.sink(&instant, rel, rates[j] - shaft_rate);
-                            f.sink_inner[j] = h;
-                            f.sink_inner_rate[j] = h_rate;
-                            f.span_position[j] = rel / instant.half_span_rad;
-                            f.touched.push(j);
-                        }
-                    }
-                }
-                centre
+                (centre, cos_d, sin_d, shaft_rate, true)
             }
             DefectLocation::Ball => {
                 // Spin phase relative to the cage: the defect faces the outer race at 0, the inner at pi.
@@ -669,12 +644,32 @@ impl BearingSystem {
                 return;
             }
         };
+        // The balls in the span of a raceway defect, on whichever race it is.
+        let (sink, sink_rate) = if on_ring {
+            (&mut f.sink_inner, &mut f.sink_inner_rate)
+        } else {
+            (&mut f.sink_outer, &mut f.sink_outer_rate)
+        };
+        let (cos, sin) = (&angles.cos[..n], &angles.sin[..n]);
+        for j in 0..n {
+            // A cheap dot product screens the balls; the few candidates get the exact angle.
+            if cos[j] * cos_d + sin[j] * sin_d > d.candidate_cos {
+                let rel = wrap_angle(angles.angle[j] - centre);
+                if rel.abs() <= instant.half_span_rad {
+                    // The ball's angular rate relative to the race the defect is on.
+                    let (h, h_rate) = d.shape.sink(&instant, rel, rates[j] - race_rate);
+                    sink[j] = h;
+                    sink_rate[j] = h_rate;
+                    f.span_position[j] = rel / instant.half_span_rad;
+                    f.touched.push(j);
+                }
+            }
+        }
         if d.edge.is_none() || f.touched.is_empty() {
             return;
         }
         f.in_span.extend_from_slice(&f.touched);
         // Edge points E-, E+ and their velocities (the span widens as the defect grows).
-        let on_ring = matches!(d.shape.location, DefectLocation::Inner { .. });
         let (radius, centre_rate) = if on_ring { (k.inner_radius, shaft_rate) } else { (k.outer_radius, 0.0) };
         let half_rate = 0.5 * instant.size_rate_m_per_s / d.shape.span_radius_m;
         for (e, sign) in [(0usize, -1.0f64), (1, 1.0)] {

@@ -7,10 +7,11 @@ use super::envelope::complex_envelope;
 use super::envelope::{Band, envelope_spectrum_from_bins};
 use super::error::{SignalError, check_range};
 use super::indicators::{Indicators, indicators};
-use super::iso10816::{MachineGroup, Support};
+use super::iso20816::{MachineGroup, Support};
 use super::kurtogram::{KurtogramChoice, KurtogramOptions, MAX_KURTOGRAM_LEVEL, kurtogram_from_bins};
 use super::lines::{Line, strongest_lines};
 use super::markers::{Family, Marker, MarkerSettings, marker_specs, measure_markers};
+use super::notes::Note;
 use super::order::{AngleCurve, SPEED_CURVE_POINTS};
 use super::planner::SpectrumPlanner;
 use super::planner::fast_length;
@@ -107,9 +108,9 @@ pub struct AnalysisOptions {
     pub min_prominence: f64,
     /// A fault fundamental must be at least this fraction of the mean squared envelope (default 0.02).
     pub min_modulation: f64,
-    /// ISO 10816-3 machine group: `group1` or `group2` (default).
+    /// ISO 20816-3 machine group: `group1` or `group2` (default).
     pub machine_group: MachineGroup,
-    /// ISO 10816-3 support: `rigid` (default) or `flexible`.
+    /// ISO 20816-3 support: `rigid` (default) or `flexible`.
     pub support: Support,
     /// Number of strongest lines reported, 0..=100 (default 10).
     pub lines: usize,
@@ -248,7 +249,8 @@ pub struct Analysis {
     /// The options, with defaults filled in.
     pub options: AnalysisOptions,
     /// What else the caller should know.
-    pub notes: Vec<String>,
+    #[schema(value_type = Vec<String>)]
+    pub notes: Vec<Note>,
 }
 
 impl AnalysisOptions {
@@ -456,7 +458,7 @@ pub fn analyze(
 
     let indicators = indicators(samples_m_s2, sample_rate_hz, options.machine_group, options.support, planner)?;
     if indicators.velocity.is_none() {
-        notes.push("no velocity RMS: the record's Nyquist frequency is below the ISO band's 10 Hz".into());
+        notes.push(Note::NoVelocityRms);
     }
 
     // One forward transform serves the kurtogram and the envelope.
@@ -509,13 +511,7 @@ pub fn analyze(
         kurtogram,
         mean_squared_envelope_m2_s4: envelope.mean_squared_envelope,
     };
-    match &kurtogram {
-        Some(k) => notes.push(format!(
-            "envelope band {:.0}-{:.0} Hz chosen by the fast kurtogram (level {:.1}, spectral kurtosis {:.2})",
-            band.low_hz, band.high_hz, k.level, k.spectral_kurtosis
-        )),
-        None => notes.push(format!("envelope band {:.0}-{:.0} Hz as given", band.low_hz, band.high_hz)),
-    }
+    notes.push(band_note(band, kurtogram.as_ref()));
 
     let fft_spectrum = if options.kind == SpectrumKind::Fft || options.refine_speed {
         let max_hz = if options.kind == SpectrumKind::Fft { display_max_hz } else { nyquist_hz };
@@ -538,7 +534,7 @@ pub fn analyze(
     } else {
         ShaftSpeed::nominal(shaft_speed_rpm, "nominal speed (refine_speed is off)")
     };
-    notes.push(shaft_speed.note.clone());
+    notes.push(Note::ShaftSpeed(shaft_speed.note.clone()));
     let frequencies = FaultFrequencies::at_rpm(bearing, shaft_speed.used_rpm);
     let specs = marker_specs(&frequencies, options.harmonics, options.sidebands);
 
@@ -548,17 +544,14 @@ pub fn analyze(
     let below = envelope_markers.iter().filter(too_near_dc).count();
     let unmeasured = envelope_markers.iter().filter(|m| m.prominence.is_none()).count();
     if below > 0 {
-        notes.push(format!(
-            "{below} markers lie too near 0 Hz for this record's {resolution_hz:.3} Hz resolution and were not measured"
-        ));
+        notes.push(Note::MarkersNearDc { count: below, resolution_hz });
     }
     if unmeasured > below {
-        notes.push(format!(
-            "{} markers lie beyond the envelope spectrum's {:.0} Hz (the band is {:.0} Hz wide) and were not measured",
-            unmeasured - below,
-            diagnosis_view.max_hz(),
-            band.width_hz()
-        ));
+        notes.push(Note::MarkersBeyond {
+            count: unmeasured - below,
+            max_hz: diagnosis_view.max_hz(),
+            band_width_hz: band.width_hz(),
+        });
     }
     check_fault_lines_measured(
         &envelope_markers,
@@ -601,9 +594,7 @@ pub fn analyze(
         }
     };
     if options.kind == SpectrumKind::Envelope {
-        notes.push(
-            "envelope amplitudes are in (m/s^2)^2: a carrier a(1 + m cos) reads 2 m a^2 at its modulation".into(),
-        );
+        notes.push(Note::EnvelopeUnits);
     }
     let line_floor_hz = (3.0 * returned.resolution_hz).max(0.5 * frequencies.ftf_hz);
     let strongest_lines = strongest_lines(&returned, options.lines, line_floor_hz, returned.max_hz(), &markers);
@@ -625,6 +616,19 @@ pub fn analyze(
         options: options.clone(),
         notes,
     })
+}
+
+/// The note saying where the envelope band came from: the kurtogram's choice, or the caller's.
+fn band_note(band: Band, kurtogram: Option<&KurtogramChoice>) -> Note {
+    match kurtogram {
+        Some(k) => Note::BandByKurtogram {
+            low_hz: band.low_hz,
+            high_hz: band.high_hz,
+            level: k.level,
+            spectral_kurtosis: k.spectral_kurtosis,
+        },
+        None => Note::BandGiven { low_hz: band.low_hz, high_hz: band.high_hz },
+    }
 }
 
 /// Default highest order of an `order` spectrum.
@@ -671,10 +675,7 @@ pub fn analyze_orders(
         collision_fraction: options.tolerance_percent / 200.0,
         ..Default::default()
     };
-    let mut notes = vec![format!(
-        "speed {min_rpm:.1}-{max_rpm:.1} rpm (mean {mean_rpm:.1}): spectra in orders of the shaft frequency, \
-         by computed order tracking"
-    )];
+    let mut notes = vec![Note::OrderTracked { min_rpm, max_rpm, mean_rpm }];
     let indicators = indicators(samples_m_s2, sample_rate_hz, options.machine_group, options.support, planner)?;
 
     let bins = planner.real_forward(samples_m_s2, None);
@@ -734,18 +735,13 @@ pub fn analyze_orders(
         kurtogram,
         mean_squared_envelope_m2_s4: mean_squared_envelope,
     };
-    match &kurtogram {
-        Some(k) => notes.push(format!(
-            "envelope band {:.0}-{:.0} Hz chosen by the fast kurtogram (level {:.1}, spectral kurtosis {:.2})",
-            band.low_hz, band.high_hz, k.level, k.spectral_kurtosis
-        )),
-        None => notes.push(format!("envelope band {:.0}-{:.0} Hz as given", band.low_hz, band.high_hz)),
-    }
+    notes.push(band_note(band, kurtogram.as_ref()));
     let revolutions = tracked.samples.len() as f64 / tracked.samples_per_rev;
-    notes.push(format!(
-        "order tracking: {:.0} samples per revolution over {revolutions:.1} revolutions, clean to order {:.1}",
-        tracked.samples_per_rev, tracked.clean_max_order
-    ));
+    notes.push(Note::OrderResampling {
+        samples_per_rev: tracked.samples_per_rev,
+        revolutions,
+        clean_max_order: tracked.clean_max_order,
+    });
 
     let diagnosis_view = truncated(&envelope, diagnosis_max_order);
     let envelope_markers = measure_markers(&diagnosis_view, &specs, &settings);
@@ -876,11 +872,7 @@ pub fn analyze_recording_with_speed(
             }
             let (curve, edges) = AngleCurve::from_tach(samples, fs, pulses_per_rev)?;
             let mut a = analyze_orders(x, fs, bearing, &curve, options, planner)?;
-            a.notes.push(format!(
-                "speed from {} tach edges at threshold {:.3} ({pulses_per_rev} per revolution)",
-                edges.times_s.len(),
-                edges.threshold
-            ));
+            a.notes.push(Note::TachSpeed { edges: edges.times_s.len(), threshold: edges.threshold, pulses_per_rev });
             a
         }
     };

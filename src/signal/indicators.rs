@@ -1,18 +1,18 @@
 //! Condition indicators of an acceleration record: RMS, peak, peak-to-peak, crest factor,
-//! kurtosis, skewness, and velocity RMS in the ISO band with its ISO 10816-3 zone.
+//! kurtosis, skewness, and velocity RMS in the ISO band with its ISO 20816-3 zone.
 
 use super::envelope::Band;
 use super::error::SignalError;
-use super::iso10816::{MachineGroup, SOURCE_NOTE, Support, Zone, ZoneBoundaries};
+use super::iso20816::{MachineGroup, SOURCE_NOTE, Support, Zone, ZoneBoundaries};
 use super::planner::SpectrumPlanner;
 use super::spectrum::check_signal;
 use super::window::Window;
 use serde::Serialize;
 use std::f64::consts::PI;
 
-/// Lower edge of the ISO 10816-3 velocity band above 600 r/min (Hz).
+/// Lower edge of the ISO 20816-3 velocity band above 600 r/min (Hz).
 pub const ISO_BAND_LOW_HZ: f64 = 10.0;
-/// Upper edge of the ISO 10816-3 velocity band (Hz).
+/// Upper edge of the ISO 20816-3 velocity band (Hz).
 pub const ISO_BAND_HIGH_HZ: f64 = 1000.0;
 
 /// Statistics of the record, computed about its mean (which is reported separately).
@@ -34,7 +34,7 @@ pub struct TimeIndicators {
     pub skewness: f64,
 }
 
-/// ISO 10816-3 evaluation of a velocity RMS.
+/// ISO 20816-3 evaluation of a velocity RMS.
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct IsoAssessment {
     /// Machine group the thresholds were taken for.
@@ -58,7 +58,11 @@ pub struct VelocitySeverity {
     pub rms_mm_s: f64,
     /// The band integrated (Hz): 10-1000 Hz, cut at Nyquist when the sample rate is below 2 kHz.
     pub band: Band,
-    /// The ISO 10816-3 zone.
+    /// The ISO 20816-3 zone.
+    pub iso_20816_3: IsoAssessment,
+    /// The same as `iso_20816_3`, under the name of the standard it replaced (ISO 10816-3:2009, same
+    /// boundaries); kept for clients written against it.
+    #[schema(deprecated)]
     pub iso_10816_3: IsoAssessment,
 }
 
@@ -157,18 +161,15 @@ pub fn indicators(
         let rms_mm_s = velocity_rms_mm_s(samples, sample_rate_hz, band, planner)?;
         let boundaries = ZoneBoundaries::of(group, support);
         let zone = boundaries.zone(rms_mm_s);
-        Some(VelocitySeverity {
-            rms_mm_s,
-            band,
-            iso_10816_3: IsoAssessment {
-                machine_group: group,
-                support,
-                zone,
-                zone_meaning: zone.meaning().into(),
-                boundaries,
-                note: SOURCE_NOTE.into(),
-            },
-        })
+        let assessment = IsoAssessment {
+            machine_group: group,
+            support,
+            zone,
+            zone_meaning: zone.meaning().into(),
+            boundaries,
+            note: SOURCE_NOTE.into(),
+        };
+        Some(VelocitySeverity { rms_mm_s, band, iso_10816_3: assessment.clone(), iso_20816_3: assessment })
     } else {
         None
     };
@@ -234,10 +235,11 @@ mod tests {
         let i = indicators(&x, fs, MachineGroup::Group2, Support::Rigid, &mut planner).unwrap();
         let v = i.velocity.unwrap();
         assert!((v.rms_mm_s - 3.0).abs() < 0.01, "{}", v.rms_mm_s);
-        assert_eq!(v.iso_10816_3.zone, Zone::C);
-        assert!(v.iso_10816_3.note.contains("ISO 10816-3"));
+        assert_eq!(v.iso_20816_3.zone, Zone::C);
+        assert!(v.iso_20816_3.note.contains("ISO 20816-3:2022") && v.iso_20816_3.note.contains("ISO 10816-3"));
+        assert_eq!(v.iso_10816_3, v.iso_20816_3, "the old name carries the same assessment");
         let i = indicators(&x, fs, MachineGroup::Group1, Support::Flexible, &mut planner).unwrap();
-        assert_eq!(i.velocity.unwrap().iso_10816_3.zone, Zone::A);
+        assert_eq!(i.velocity.unwrap().iso_20816_3.zone, Zone::A);
         // Below 2 kHz the band stops at Nyquist
         let slow = sine(5000, 1000.0, 50.0, a, 0.0);
         let i = indicators(&slow, 1000.0, MachineGroup::Group2, Support::Rigid, &mut planner).unwrap();

@@ -1,279 +1,23 @@
 //! From a request to a run configuration: preset merge, defaults, and validation that reports
-//! every bad field at once with its JSON Pointer and the limit it broke.
+//! every bad field at once with its JSON Pointer and the limit it broke. The configuration's types
+//! are in `config`, the limits in `limits`, the step counts in `timing`.
 
+use super::config::{Dynamics, Fault, Impact, Integrator, Operating, Output, RunConfig, SizeConfig};
 use super::error::SimError;
+use super::limits::{
+    Limits, MAX_SHAFT_RPM, MAX_SPEED_SLOPE_RPM_PER_S, MAX_SPEED_TABLE_POINTS, MAX_SPEED_WANDER_HZ,
+    MAX_TACH_PULSES_PER_REV, MIN_START_RPM,
+};
 use super::prepare::{Plan, prepare};
-use super::presets;
+use super::presets::apply_preset;
 use super::request::{
     Channel, DefectProfile, DynamicsSpec, FaultLocation, FaultSpec, ImpactModel, ImpactSpec, OperatingSpec, OutputSpec,
     Scheme, SimulationRequest, SizeSpec, SolverSpec, SpeedProfileSpec,
 };
-use crate::bearing::{BearingSpec, ElementKind, FaultFrequencies, FaultFrequencyRanges, GeometrySpec, ResolvedBearing};
+use super::timing::timing_for;
+use crate::bearing::{BearingSpec, ElementKind, FaultFrequencies, FaultFrequencyRanges, GeometrySpec};
 use crate::model::{ModelError, SpeedProfile, rpm_to_rad_per_s};
-use crate::solver::decimate::MAX_STEPS_PER_SAMPLE;
-use crate::solver::{Decimator, SolverError, choose_steps_per_sample, steps_per_sample};
-use crate::validation::{FieldError, FieldErrors, number, quote};
-use serde_json::Value;
-
-/// Cost and size limits a request must respect (the service loads them from its config).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Limits {
-    /// Longest output signal (s).
-    pub max_duration_s: f64,
-    /// Longest settling time (s).
-    pub max_settle_s: f64,
-    /// Most internal solver steps per job (settling included).
-    pub max_internal_steps: u64,
-    /// Lowest output sample rate (Hz).
-    pub min_sample_rate_hz: f64,
-    /// Highest output sample rate (Hz).
-    pub max_sample_rate_hz: f64,
-    /// Most channels per job.
-    pub max_channels: usize,
-}
-
-impl Limits {
-    /// Limits that refuse nothing, for a request read back from the store: it was checked against
-    /// the limits when it was accepted, and a later configuration does not take back what was accepted.
-    pub fn accepted() -> Self {
-        Self {
-            max_duration_s: f64::INFINITY,
-            max_settle_s: f64::INFINITY,
-            max_internal_steps: u64::MAX,
-            min_sample_rate_hz: 0.0,
-            max_sample_rate_hz: f64::INFINITY,
-            max_channels: usize::MAX,
-        }
-    }
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        Self {
-            max_duration_s: 60.0,
-            max_settle_s: 2.0,
-            max_internal_steps: 200_000_000,
-            min_sample_rate_hz: 1000.0,
-            max_sample_rate_hz: 204_800.0,
-            max_channels: Channel::ALL.len(),
-        }
-    }
-}
-
-/// Slowest speed a run may start at (rpm): the static start needs the balls held out.
-pub const MIN_START_RPM: f64 = 10.0;
-/// Fastest shaft speed (rpm): beyond it the balls' centrifugal load dominates the contact model.
-pub const MAX_SHAFT_RPM: f64 = 30000.0;
-/// Steepest speed change a profile may ask for (rpm/s).
-pub const MAX_SPEED_SLOPE_RPM_PER_S: f64 = 1e5;
-/// Most points of a `table` speed profile.
-pub const MAX_SPEED_TABLE_POINTS: usize = 10_000;
-/// Highest wander frequency of a `sine` speed profile (Hz).
-pub const MAX_SPEED_WANDER_HZ: f64 = 100.0;
-/// Most tach pulses per revolution.
-pub const MAX_TACH_PULSES_PER_REV: u32 = 4096;
-
-/// Operating point in SI units.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Operating {
-    /// Shaft speed (rpm); with a varying profile, its speed at the first output sample.
-    pub shaft_speed_rpm: f64,
-    /// A varying speed (rad/s on output time); `None` for a constant speed.
-    pub speed_profile: Option<SpeedProfile>,
-    /// Radial load magnitude F_r (N).
-    pub radial_load_n: f64,
-    /// Load direction (rad).
-    pub load_angle_rad: f64,
-}
-
-/// The defect-length law in SI units.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SizeConfig {
-    /// Fixed length (m).
-    Constant {
-        /// Delta_l (m).
-        size_m: f64,
-    },
-    /// Linear from `from_m` at the end of settling to `to_m` at the end of the output.
-    Linear {
-        /// Start length (m).
-        from_m: f64,
-        /// End length (m).
-        to_m: f64,
-    },
-    /// The staged gamma process of MODEL.md §4.
-    Staged {
-        /// Stage boundaries a, b, end (m).
-        stages_m: [f64; 3],
-        /// Stage durations T1, T2, T3 on the life axis (s).
-        durations_s: [f64; 3],
-        /// Exponent m of the accelerated stage.
-        exponent: f64,
-        /// Coefficient of variation of each stage's growth.
-        cv: f64,
-        /// Length at the start of life (m).
-        initial_m: f64,
-    },
-}
-
-impl SizeConfig {
-    /// The largest length the law can reach (m).
-    pub fn max_size_m(&self) -> f64 {
-        match *self {
-            SizeConfig::Constant { size_m } => size_m,
-            SizeConfig::Linear { from_m, to_m } => from_m.max(to_m),
-            SizeConfig::Staged { stages_m, .. } => stages_m[2],
-        }
-    }
-}
-
-/// The collision model in SI units.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Impact {
-    /// `none` or `edge`.
-    pub model: ImpactModel,
-    /// Coefficient of restitution (edge only).
-    pub restitution: f64,
-    /// Edge Hertz constant override (N/m^1.5), else half the raceway's.
-    pub edge_stiffness_n_per_m1_5: Option<f64>,
-}
-
-/// A defect in SI units (absent for a healthy bearing).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Fault {
-    /// Outer, inner or ball (never `none`: a healthy bearing has no `Fault`).
-    pub location: FaultLocation,
-    /// Defect centre (rad): fixed for outer, at t = 0 for inner; unused for ball.
-    pub angle_rad: f64,
-    /// Depth h_d (m).
-    pub depth_m: f64,
-    /// Depth profile.
-    pub profile: DefectProfile,
-    /// Ramp length over defect length (`ramp` profile).
-    pub ramp_fraction: f64,
-    /// How the length evolves.
-    pub size: SizeConfig,
-    /// The collision model.
-    pub impact: Impact,
-}
-
-/// Model constants in SI units.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Dynamics {
-    /// m_t (kg).
-    pub rotor_mass_kg: f64,
-    /// c_s (N s/m).
-    pub support_damping_n_s_per_m: f64,
-    /// c_r (s).
-    pub contact_damping_s: f64,
-    /// m_u e (kg m).
-    pub unbalance_kg_m: f64,
-}
-
-/// The integration scheme and its constants.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Integrator {
-    /// Newmark-beta.
-    Newmark {
-        /// beta.
-        beta: f64,
-        /// gamma.
-        gamma: f64,
-    },
-    /// HHT-alpha.
-    Hht {
-        /// alpha in [-1/3, 0].
-        alpha: f64,
-    },
-    /// Generalised-alpha.
-    GeneralizedAlpha {
-        /// Spectral radius at infinite frequency.
-        rho_inf: f64,
-    },
-}
-
-/// What to output.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Output {
-    /// Output length (s).
-    pub duration_s: f64,
-    /// Settling time (s).
-    pub settle_s: f64,
-    /// Output rate (Hz).
-    pub sample_rate_hz: f64,
-    /// Channels in output order.
-    pub channels: Vec<Channel>,
-    /// White noise RMS on acceleration channels (m/s^2).
-    pub noise_rms_m_s2: f64,
-    /// Ball angle jitter as a fraction of the ball spacing.
-    pub slip: f64,
-    /// Rising edges of the tach channel per revolution.
-    pub tach_pulses_per_rev: u32,
-}
-
-/// The step and sample counts a run will take.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Timing {
-    /// Internal steps per output sample N.
-    pub steps_per_sample: u32,
-    /// Internal step actually used, 1/(N fs_out) (s).
-    pub dt_s: f64,
-    /// Output samples, duration x rate (rounded).
-    pub output_samples: u64,
-    /// Internal steps of settling.
-    pub settle_steps: u64,
-    /// Internal steps in all (settling and output).
-    pub internal_steps: u64,
-}
-
-/// A validated request in SI units: what `run` executes.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunConfig {
-    /// The bearing.
-    pub bearing: ResolvedBearing,
-    /// Speed and load.
-    pub operating: Operating,
-    /// The defect, if any.
-    pub fault: Option<Fault>,
-    /// Model constants.
-    pub dynamics: Dynamics,
-    /// Time integration scheme.
-    pub integrator: Integrator,
-    /// Requested internal step (s).
-    pub time_step_requested_s: f64,
-    /// What to output.
-    pub output: Output,
-    /// Seed of every random process.
-    pub seed: u64,
-    /// Step and sample counts.
-    pub timing: Timing,
-    /// The bearing's characteristic frequencies at this speed (at the first output sample when
-    /// the speed varies).
-    pub fault_frequencies: FaultFrequencies,
-    /// With a varying speed, the frequencies' ranges over the output.
-    pub fault_frequency_ranges: Option<FaultFrequencyRanges>,
-}
-
-impl RunConfig {
-    /// The smallest and largest shaft speed over the output (rpm).
-    pub fn speed_range_rpm(&self) -> (f64, f64) {
-        match &self.operating.speed_profile {
-            Some(p) => {
-                let (lo, hi) = p.range_over(self.output.duration_s);
-                (lo * 60.0 / std::f64::consts::TAU, hi * 60.0 / std::f64::consts::TAU)
-            }
-            None => (self.operating.shaft_speed_rpm, self.operating.shaft_speed_rpm),
-        }
-    }
-
-    /// The status document's fault frequencies: ranges when the speed varies.
-    pub fn fault_frequencies_json(&self) -> serde_json::Result<Value> {
-        match &self.fault_frequency_ranges {
-            Some(r) => serde_json::to_value(r),
-            None => serde_json::to_value(self.fault_frequencies),
-        }
-    }
-}
+use crate::validation::{FieldError, FieldErrors, Limit, number};
 
 /// A request after normalisation: the filled-in request users see, the run configuration, and
 /// the plan computed from the model's static state.
@@ -329,7 +73,11 @@ pub fn normalize(request: &SimulationRequest, limits: &Limits) -> Result<Simulat
     let bounded;
     let request = match request.output.as_ref().and_then(|o| o.channels.as_ref()) {
         Some(channels) if channels.len() > limits.max_channels => {
-            errors.push("/output/channels", too_many_channels(channels.len(), limits));
+            errors.push_over(
+                "/output/channels",
+                too_many_channels(channels.len(), limits),
+                Limit::MaxChannels(limits.max_channels),
+            );
             bounded = without_channels(request);
             &bounded
         }
@@ -485,44 +233,7 @@ fn model_error_to_field(e: &SimError) -> FieldError {
         ) => format!("no static equilibrium for this bearing and load: {e}"),
         _ => e.to_string(),
     };
-    FieldError { pointer, message }
-}
-
-/// The preset's request overlaid with the user's fields. `bearing` and `fault.size` are replaced
-/// whole (a designation must not merge with a geometry, nor one size law with another).
-fn apply_preset(request: &SimulationRequest) -> Result<SimulationRequest, Vec<FieldError>> {
-    let Some(name) = &request.preset else { return Ok(request.clone()) };
-    let Some(preset) = presets::get(name) else {
-        return Err(vec![FieldError {
-            pointer: "/preset".into(),
-            message: format!("unknown preset {}; known: {}", quote(name), presets::names().join(", ")),
-        }]);
-    };
-    let internal = |what: &str| {
-        vec![FieldError { pointer: String::new(), message: format!("internal error merging the preset ({what})") }]
-    };
-    let mut base = serde_json::to_value(&preset.request).map_err(|_| internal("preset"))?;
-    let over = serde_json::to_value(request).map_err(|_| internal("request"))?;
-    merge(&mut base, over, "");
-    serde_json::from_value(base).map_err(|_| internal("result"))
-}
-
-fn merge(base: &mut Value, over: Value, path: &str) {
-    const REPLACED_WHOLE: [&str; 3] = ["/bearing", "/fault/size", "/operating/speed_profile"];
-    match (base, over) {
-        (Value::Object(b), Value::Object(o)) if !REPLACED_WHOLE.contains(&path) => {
-            for (k, v) in o {
-                let child = format!("{path}/{k}");
-                match b.get_mut(&k) {
-                    Some(slot) => merge(slot, v, &child),
-                    None => {
-                        b.insert(k, v);
-                    }
-                }
-            }
-        }
-        (slot, v) => *slot = v,
-    }
+    FieldError::new(pointer, message)
 }
 
 fn fill_operating(spec: OperatingSpec, errors: &mut FieldErrors) -> (Operating, OperatingSpec) {
@@ -1012,16 +723,26 @@ fn fill_solver(spec: SolverSpec, errors: &mut FieldErrors) -> (Integrator, f64, 
 
 fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (Output, OutputSpec) {
     let duration = spec.duration_s.unwrap_or(defaults::DURATION_S);
-    errors.check_positive("/output/duration_s", duration, limits.max_duration_s, "s");
+    errors.check_positive("/output/duration_s", duration, Limit::MaxDurationS(limits.max_duration_s), "s");
     let settle = spec.settle_s.unwrap_or(defaults::SETTLE_S);
-    errors.check_range("/output/settle_s", settle, 0.0, limits.max_settle_s, "s");
+    errors.check_range("/output/settle_s", settle, 0.0, Limit::MaxSettleS(limits.max_settle_s), "s");
     let rate = spec.sample_rate_hz.unwrap_or(defaults::SAMPLE_RATE_HZ);
-    errors.check_range("/output/sample_rate_hz", rate, limits.min_sample_rate_hz, limits.max_sample_rate_hz, "Hz");
+    errors.check_range(
+        "/output/sample_rate_hz",
+        rate,
+        Limit::MinSampleRateHz(limits.min_sample_rate_hz),
+        Limit::MaxSampleRateHz(limits.max_sample_rate_hz),
+        "Hz",
+    );
     let channels = spec.channels.clone().unwrap_or_else(|| vec![Channel::AccelX, Channel::AccelY]);
     if channels.is_empty() {
         errors.push("/output/channels", "at least one channel is needed");
     } else if channels.len() > limits.max_channels {
-        errors.push("/output/channels", too_many_channels(channels.len(), limits));
+        errors.push_over(
+            "/output/channels",
+            too_many_channels(channels.len(), limits),
+            Limit::MaxChannels(limits.max_channels),
+        );
     } else {
         for (i, c) in channels.iter().enumerate() {
             if channels[..i].contains(c) {
@@ -1057,77 +778,10 @@ fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (
     )
 }
 
-/// N = ceil(1/(fs_out dt_requested)) internal steps per output sample (MODEL.md §6, the solver's
-/// own rule), checked here against what the decimator can build so that a run never fails on it.
-fn decimation_for(sample_rate_hz: f64, dt_requested_s: f64) -> Result<usize, String> {
-    let fs = number(sample_rate_hz);
-    let n = steps_per_sample(sample_rate_hz, dt_requested_s).map_err(|_| {
-        format!(
-            "{} s at {fs} Hz is {} internal steps per output sample, above the limit of {MAX_STEPS_PER_SAMPLE}; \
-             use a time step of at least {} s or a higher output.sample_rate_hz",
-            number(dt_requested_s),
-            number((1.0 / (sample_rate_hz * dt_requested_s)).ceil()),
-            number(1.0 / (MAX_STEPS_PER_SAMPLE as f64 * sample_rate_hz)),
-        )
-    })?;
-    match Decimator::new(n, 1) {
-        Ok(_) => Ok(n),
-        Err(SolverError::TooManyTaps { taps, limit, .. }) => {
-            // A nearby N with small prime factors gives a cheap cascade (and a smaller step).
-            let smooth = choose_steps_per_sample(sample_rate_hz, dt_requested_s).unwrap_or(n);
-            Err(format!(
-                "{} s at {fs} Hz is N = {n} internal steps per output sample, whose anti-alias filter needs \
-                 {taps} taps, above the limit of {limit}; a step giving an N with small prime factors avoids it, \
-                 e.g. 1/({smooth} x {fs} Hz) = {} s",
-                number(dt_requested_s),
-                number(1.0 / (smooth as f64 * sample_rate_hz)),
-            ))
-        }
-        Err(e) => Err(format!("{} s at {fs} Hz: {e}", number(dt_requested_s))),
-    }
-}
-
-/// The step counts; called only once every field is valid, so the numbers are finite and in range.
-fn timing_for(output: &Output, dt_requested: f64, limits: &Limits, errors: &mut FieldErrors) -> Option<Timing> {
-    let n = match decimation_for(output.sample_rate_hz, dt_requested) {
-        Ok(n) => n as u64,
-        Err(message) => {
-            errors.push("/solver/time_step_s", message);
-            return None;
-        }
-    };
-    let dt = 1.0 / (n as f64 * output.sample_rate_hz);
-    let output_samples = (output.duration_s * output.sample_rate_hz).round() as u64;
-    let settle_samples = (output.settle_s * output.sample_rate_hz).round() as u64;
-    let settle_steps = settle_samples * n;
-    let internal_steps = settle_steps + output_samples * n;
-    if output_samples == 0 {
-        errors.push(
-            "/output/duration_s",
-            format!("{} s at {} Hz is less than one sample", number(output.duration_s), number(output.sample_rate_hz)),
-        );
-        return None;
-    }
-    if internal_steps > limits.max_internal_steps {
-        errors.push(
-            "/output/duration_s",
-            format!(
-                "{internal_steps} internal steps ({} s + {} s settling at dt = {dt:.4e} s) exceed the limit of {} steps per job; \
-                 shorten the signal or raise solver.time_step_s",
-                number(output.duration_s),
-                number(output.settle_s),
-                limits.max_internal_steps
-            ),
-        );
-        return None;
-    }
-    Some(Timing { steps_per_sample: n as u32, dt_s: dt, output_samples, settle_steps, internal_steps })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::parse_json;
+    use crate::sim::{parse_json, presets};
 
     fn norm(body: &str) -> Result<Simulation, Vec<FieldError>> {
         let req: SimulationRequest = parse_json(body.as_bytes()).expect("parses");
@@ -1182,14 +836,6 @@ mod tests {
         let again = normalize(&sim.request, &Limits::default()).unwrap();
         assert_eq!(again.request, sim.request);
         assert_eq!(again.config, sim.config);
-    }
-
-    #[test]
-    fn steps_per_sample_follows_model_md() {
-        assert_eq!(decimation_for(25600.0, 1e-6), Ok(40));
-        assert_eq!(decimation_for(12000.0, 1e-6), Ok(84));
-        assert_eq!(decimation_for(25000.0, 2e-6), Ok(20));
-        assert_eq!(decimation_for(25600.0, 1e-3), Ok(1));
     }
 
     #[test]
@@ -1361,8 +1007,35 @@ mod tests {
         let errs = norm(r#"{"fault": {"size": {"law": "constant", "size_mm": 4.5}}}"#).unwrap_err();
         assert_eq!(errs[0].pointer, "/fault/size/size_mm");
         assert!(errs[0].message.contains("4.5 mm") && errs[0].message.contains("3.960 mm"), "{}", errs[0].message);
-        let errs = norm(r#"{"output": {"duration_s": 50}, "solver": {"time_step_s": 1e-8}}"#).unwrap_err();
-        assert!(errs[0].message.contains("exceed the limit of 200000000 steps"), "{}", errs[0].message);
+        let errs = norm(r#"{"output": {"duration_s": 20}, "solver": {"time_step_s": 1e-8}}"#).unwrap_err();
+        assert!(errs[0].message.contains("exceed the limit of 50000000 steps"), "{}", errs[0].message);
+    }
+
+    /// The limit each refusal carries under the default limits, if any.
+    fn limit_named(body: &str) -> Option<Limit> {
+        crate::validation::limit_of(&norm(body).unwrap_err())
+    }
+
+    #[test]
+    fn every_configured_limit_is_carried_by_its_refusal_and_other_refusals_carry_none() {
+        let named = |body| limit_named(body).map(Limit::name);
+        assert_eq!(named(r#"{"output": {"duration_s": 21}}"#), Some("limits.max_duration_s"));
+        assert_eq!(limit_named(r#"{"output": {"duration_s": 21}}"#), Some(Limit::MaxDurationS(20.0)));
+        assert_eq!(
+            limit_named(r#"{"output": {"duration_s": 20}, "solver": {"time_step_s": 1e-8}}"#),
+            Some(Limit::MaxStepsPerJob(50_000_000))
+        );
+        assert_eq!(limit_named(r#"{"output": {"sample_rate_hz": 1e7}}"#), Some(Limit::MaxSampleRateHz(204_800.0)));
+        assert_eq!(limit_named(r#"{"output": {"sample_rate_hz": 10}}"#), Some(Limit::MinSampleRateHz(1000.0)));
+        assert_eq!(limit_named(r#"{"output": {"settle_s": 3}}"#), Some(Limit::MaxSettleS(2.0)));
+        let eight = r#"{"output": {"channels": ["accel_x", "accel_y", "vel_x", "vel_y", "disp_x", "disp_y",
+            "fault_size_mm", "accel_x"]}}"#;
+        assert_eq!(limit_named(eight), Some(Limit::MaxChannels(7)));
+        // Refusals that are no limit of the configuration.
+        assert_eq!(named(r#"{"output": {"duration_s": 0}}"#), None);
+        assert_eq!(named(r#"{"output": {"settle_s": -1}}"#), None);
+        assert_eq!(named(r#"{"output": {"duration_s": 1e-6}}"#), None);
+        assert_eq!(named(r#"{"operating": {"shaft_speed_rpm": 0}}"#), None);
     }
 
     #[test]

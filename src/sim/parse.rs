@@ -17,11 +17,11 @@ pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, FieldError> {
                 pointer.push('/');
                 pointer.push_str(&field.replace('~', "~0").replace('/', "~1"));
             }
-            return Err(FieldError { pointer, message: describe(&inner) });
+            return Err(FieldError::new(pointer, describe(&inner)));
         }
     };
     // Trailing characters after the document are an error too.
-    de.end().map_err(|e| FieldError { pointer: String::new(), message: describe(&e) })?;
+    de.end().map_err(|e| FieldError::new(String::new(), describe(&e)))?;
     Ok(value)
 }
 

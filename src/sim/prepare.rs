@@ -1,8 +1,8 @@
 //! From a validated run configuration to a ready model: the model parameters, the static
 //! equilibrium, and the checks that need them (the step bound, the defect's size limit).
 
+use super::config::{Fault, Integrator, RunConfig, SizeConfig};
 use super::error::SimError;
-use super::normalize::{Fault, Integrator, RunConfig, SizeConfig};
 use super::request::{DefectProfile as RequestProfile, FaultLocation, ImpactModel as RequestImpact};
 use crate::model::evolution::{StagedLaw, StagedParams};
 use crate::model::{
@@ -36,8 +36,8 @@ pub struct Plan {
     pub static_ring_deflection_um: f64,
     /// Largest static ball load (N).
     pub static_max_ball_load_n: f64,
-    /// The impact model used: `none` or `edge`.
-    pub impact_model: &'static str,
+    /// The impact model used: `edge` only when asked for on a raceway defect.
+    pub impact_model: RequestImpact,
 }
 
 /// The model parameters of a run configuration.
@@ -154,7 +154,7 @@ pub fn prepare(config: &RunConfig) -> Result<Prepared, SimError> {
         envelope_band_hz: [band_low, band_high],
         static_ring_deflection_um: state.ring_deflection_m * 1e6,
         static_max_ball_load_n: state.most_loaded_ball_n(),
-        impact_model: model.impact_model().name(),
+        impact_model: if model.has_edge_contacts() { RequestImpact::Edge } else { RequestImpact::None },
     };
     Ok(Prepared { model, state, plan })
 }

@@ -5,7 +5,9 @@ use super::request::{
     Channel, FaultLocation, FaultSpec, OperatingSpec, OutputSpec, SimulationRequest, SizeSpec, SpeedProfileSpec,
 };
 use crate::bearing::BearingSpec;
+use crate::validation::{FieldError, quote};
 use serde::Serialize;
+use serde_json::Value;
 use utoipa::ToSchema;
 
 /// A named request with a description and the source of its figures.
@@ -175,4 +177,41 @@ pub fn get(name: &str) -> Option<Preset> {
 /// The names of every preset, for error messages.
 pub fn names() -> Vec<&'static str> {
     all().iter().map(|p| p.name).collect()
+}
+
+/// The preset's request, if the request names one, overlaid with the request's fields. `bearing`,
+/// `fault.size` and `operating.speed_profile` are replaced whole (a designation must not merge with a
+/// geometry, nor one size law or profile with another).
+pub fn apply_preset(request: &SimulationRequest) -> Result<SimulationRequest, Vec<FieldError>> {
+    let Some(name) = &request.preset else { return Ok(request.clone()) };
+    let Some(preset) = get(name) else {
+        return Err(vec![FieldError::new(
+            "/preset".into(),
+            format!("unknown preset {}; known: {}", quote(name), names().join(", ")),
+        )]);
+    };
+    let internal =
+        |what: &str| vec![FieldError::new(String::new(), format!("internal error merging the preset ({what})"))];
+    let mut base = serde_json::to_value(&preset.request).map_err(|_| internal("preset"))?;
+    let over = serde_json::to_value(request).map_err(|_| internal("request"))?;
+    merge(&mut base, over, "");
+    serde_json::from_value(base).map_err(|_| internal("result"))
+}
+
+fn merge(base: &mut Value, over: Value, path: &str) {
+    const REPLACED_WHOLE: [&str; 3] = ["/bearing", "/fault/size", "/operating/speed_profile"];
+    match (base, over) {
+        (Value::Object(b), Value::Object(o)) if !REPLACED_WHOLE.contains(&path) => {
+            for (k, v) in o {
+                let child = format!("{path}/{k}");
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v, &child),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
+    }
 }

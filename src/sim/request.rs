@@ -50,16 +50,16 @@ pub struct SimulationRequest {
 pub struct OperatingSpec {
     /// Shaft (inner ring) speed (rpm); default 2100.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(example = 2100.0)]
+    #[schema(minimum = 10.0, maximum = 30000.0, example = 2100.0)]
     pub shaft_speed_rpm: Option<f64>,
     /// Radial load on the shaft (N); default 12000.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(example = 12000.0)]
+    #[schema(exclusive_minimum = 0.0, maximum = 1e6, example = 12000.0)]
     pub radial_load_n: Option<f64>,
     /// Direction the load presses the shaft (deg, counter-clockwise from +x, y up); default 270
     /// (down, toward 6 o'clock).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(example = 270.0)]
+    #[schema(minimum = -360.0, maximum = 360.0, example = 270.0)]
     pub load_angle_deg: Option<f64>,
     /// How the shaft speed varies over the output (MODEL.md §9); default `constant` at
     /// `shaft_speed_rpm`. With another profile `shaft_speed_rpm` is not given: the profile's speed
@@ -149,15 +149,18 @@ pub struct FaultSpec {
     /// Defect centre (deg, as the load angle): fixed for `outer`, at t = 0 for `inner`; default 270.
     /// Not used by a ball defect.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -360.0, maximum = 360.0)]
     pub angle_deg: Option<f64>,
     /// Defect depth h_d (mm); default 0.1. The ball sinks at most as far as its curvature allows.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
     pub depth_mm: Option<f64>,
     /// `ramp` (default), `rect` or `arc`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub profile: Option<DefectProfile>,
     /// Length of each ramp as a fraction of the defect length, in (0, 0.5]; default 0.1 (`ramp` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 0.5)]
     pub ramp_fraction: Option<f64>,
     /// How the defect length evolves; default constant 0.3 mm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -215,9 +218,11 @@ pub struct ImpactSpec {
     /// Coefficient of restitution e in (0, 1] (the paper's R); default 0.6 with `edge`. A parameter
     /// of `edge`: with `none` it is checked, kept in the normalized request, and has no effect.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub restitution: Option<f64>,
     /// Hertz constant of each edge contact (N/m^1.5); default half the raceway's (`edge` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1e6, maximum = 1e14)]
     pub edge_stiffness_n_per_m1_5: Option<f64>,
 }
 
@@ -227,15 +232,19 @@ pub struct ImpactSpec {
 pub struct DynamicsSpec {
     /// Inner ring plus rotor mass m_t (kg); default 1.5.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
     pub rotor_mass_kg: Option<f64>,
     /// Support damping c_s of the ring (N s/m); default 1850 (about 5 % of the loaded ring mode).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1e7)]
     pub support_damping_n_s_per_m: Option<f64>,
     /// Kramer contact damping factor c_r (s); default 2.5e-6.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1e-3)]
     pub contact_damping_s: Option<f64>,
     /// Rotor unbalance m_u e (kg m); default 0.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub unbalance_kg_m: Option<f64>,
 }
 
@@ -258,21 +267,26 @@ pub struct SolverSpec {
     /// Requested internal step (s); default 1e-6. The step used is 1/(N fs_out), N an integer,
     /// never larger than requested; it is reported back.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1e-9, maximum = 1e-3)]
     pub time_step_s: Option<f64>,
     /// `newmark` (default), `hht` or `generalized_alpha`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scheme: Option<Scheme>,
     /// Newmark beta; default 0.25 (`newmark` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 0.5)]
     pub beta: Option<f64>,
     /// Newmark gamma; default 0.5 (`newmark` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.5, maximum = 1.0)]
     pub gamma: Option<f64>,
     /// HHT alpha in [-1/3, 0]; default -0.05 (`hht` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -0.3333333333333333, maximum = 0.0)]
     pub alpha: Option<f64>,
     /// Generalised-alpha spectral radius at infinite frequency, in [0, 1]; default 0.9.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub rho_inf: Option<f64>,
 }
 
@@ -359,12 +373,15 @@ impl Channel {
 pub struct OutputSpec {
     /// Length of the output signal (s), after settling; default 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0)]
     pub duration_s: Option<f64>,
     /// Simulated but not output, so the start transient dies out (s); default 0.05.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0)]
     pub settle_s: Option<f64>,
     /// Output sample rate (Hz); default 25600. The signal is low-passed at 0.4 of it before decimation.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0)]
     pub sample_rate_hz: Option<f64>,
     /// Channels to output, in this order; default `["accel_x", "accel_y"]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -372,11 +389,14 @@ pub struct OutputSpec {
     /// RMS of white measurement noise added to the acceleration channels (m/s^2); default 0.
     /// `noise_rms` (DESIGN.md's spelling) is read as this field; the normalized request spells it out.
     #[serde(default, alias = "noise_rms", skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1e4)]
     pub noise_rms_m_s2: Option<f64>,
     /// Random jitter of each ball's angle as a fraction of the ball spacing (typically 0.01-0.02); default 0.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 0.1)]
     pub slip: Option<f64>,
     /// Rising edges of the `tach_v` channel per shaft revolution; default 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1, maximum = 4096)]
     pub tach_pulses_per_rev: Option<u32>,
 }

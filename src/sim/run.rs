@@ -139,6 +139,9 @@ fn filtered_quantities(channels: &[Channel]) -> (Vec<Channel>, Vec<Source>) {
     (filtered, sources)
 }
 
+/// Largest chunk a run emits (samples per channel), whatever it is asked for.
+pub const MAX_CHUNK_SAMPLES: usize = 1 << 20;
+
 /// Runs a normalised simulation, emitting chunks of at most `chunk_samples` samples per channel.
 ///
 /// `progress` is called after every chunk; `cancel` is checked once per output sample (every N
@@ -167,7 +170,7 @@ pub fn run(
     let skip_frames = settle_samples + decimator.output_latency() as u64;
     let planned_steps = timing.internal_steps + decimator.delay_input_samples() as u64;
     let total = timing.output_samples;
-    let chunk_samples = chunk_samples.clamp(1, total.min(1 << 20) as usize);
+    let chunk_samples = chunk_samples.clamp(1, total.min(MAX_CHUNK_SAMPLES as u64) as usize);
 
     let mut noise = (config.output.noise_rms_m_s2 > 0.0)
         .then(|| (Rng::stream(config.seed, streams::MEASUREMENT_NOISE), config.output.noise_rms_m_s2));

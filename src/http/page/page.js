@@ -276,7 +276,7 @@ function indicatorList(target, indicators) {
   ];
   if (indicators.velocity) {
     rows.push(["velocity RMS", indicators.velocity.rms_mm_s.toPrecision(3) + " mm/s"]);
-    rows.push(["ISO zone", indicators.velocity.iso_10816_3.zone]);
+    rows.push(["ISO zone", indicators.velocity.iso_20816_3.zone]);
   }
   target.replaceChildren(
     ...rows.flatMap(([name, value]) => {

@@ -11,6 +11,7 @@ use crate::http::views::SimulationSpectrum;
 use crate::model::SpeedSchedule;
 use crate::plot;
 use crate::signal::analysis::MAX_ANALYSIS_SAMPLES;
+use crate::signal::notes::Note;
 use crate::signal::recording::{Column, DecodeOptions, Format, Unit, decode, from_samples};
 use crate::signal::{
     Analysis, AnalysisOptions, AngleCurve, ErrorScope, SignalError, SpectrumKind, SpeedSource, analyze, analyze_orders,
@@ -18,7 +19,7 @@ use crate::signal::{
 };
 use crate::sim::SimulationRequest;
 use crate::store::{JobRecord, JobStatus, read_channel};
-use crate::validation::{FieldError, FieldErrors};
+use crate::validation::{FieldError, FieldErrors, Limit};
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{Path, State};
@@ -78,7 +79,7 @@ fn spectrum_pointer(e: &SignalError) -> Option<String> {
 /// Envelope or FFT spectrum of a finished simulation, with fault markers, strongest lines and a diagnosis.
 #[utoipa::path(
     get, path = "/v1/simulations/{id}/spectrum", tag = "analysis",
-    params(("id" = String, Path, description = "Simulation id (UUID)"), SpectrumParams),
+    params(("id" = uuid::Uuid, Path, description = "Simulation id (UUID)"), SpectrumParams),
     responses(
         (status = 200, description = "The analysis of one acceleration channel. `envelope_band` is the band used and \
             `band_origin` says where it came from (the query, the job's `plan.envelope_band_hz`, or the kurtogram when \
@@ -147,20 +148,12 @@ pub async fn simulation_spectrum(
     match origin {
         BandOrigin::Plan => {
             // The signal layer saw an explicit band; say where it really came from.
-            analysis.notes.retain(|n| !(n.starts_with("envelope band") && n.ends_with("as given")));
-            analysis.notes.push(format!(
-                "envelope band {:.0}-{:.0} Hz is the simulation's plan.envelope_band_hz (0.5 x the lower and 2.5 x \
-                 the upper ring mode of the static state), used because the query gave no band",
-                band.low_hz, band.high_hz
-            ));
+            analysis.notes.retain(|n| !matches!(n, Note::BandGiven { .. }));
+            analysis.notes.push(Note::BandFromPlan { low_hz: band.low_hz, high_hz: band.high_hz });
         }
         BandOrigin::Kurtogram => analysis.notes.push(match plan_band {
-            Some([low, high]) => format!(
-                "the plan's envelope band {low:.0}-{high:.0} Hz reaches above this signal's Nyquist frequency \
-                 {:.0} Hz, so the fast kurtogram chose the band",
-                fs / 2.0
-            ),
-            None => "the simulation has no planned envelope band, so the fast kurtogram chose the band".into(),
+            Some([low_hz, high_hz]) => Note::PlanBandAboveNyquist { low_hz, high_hz, nyquist_hz: fs / 2.0 },
+            None => Note::NoPlanBand,
         }),
         BandOrigin::Query => {}
     }
@@ -331,17 +324,17 @@ fn upload_pointer(e: &SignalError) -> Option<String> {
 }
 
 fn unit_of(text: &str, pointer: &str) -> Result<Unit, FieldError> {
-    text.parse::<Unit>().map_err(|e: SignalError| FieldError { pointer: pointer.into(), message: e.to_string() })
+    text.parse::<Unit>().map_err(|e: SignalError| FieldError::new(pointer.into(), e.to_string()))
 }
 
 fn too_many_samples(samples: usize, limit: usize, pointer: &str) -> ApiError {
     ApiError::OverLimit {
-        errors: vec![FieldError {
-            pointer: pointer.into(),
-            message: format!("{samples} samples exceeds limits.max_upload_samples = {limit}"),
-        }],
-        limit_name: "limits.max_upload_samples",
-        limit: limit as f64,
+        errors: vec![FieldError::over(
+            pointer.into(),
+            format!("{samples} samples exceeds limits.max_upload_samples = {limit}"),
+            Limit::MaxUploadSamples(limit),
+        )],
+        limit: Limit::MaxUploadSamples(limit),
     }
 }
 
@@ -407,16 +400,16 @@ async fn analyse_json(app: &AppState, body: &[u8]) -> Result<(Analysis, PictureO
     }
     let given = [request.shaft_speed_rpm.is_some(), request.speed_table.is_some(), request.tach.is_some()];
     if given.iter().filter(|&&g| g).count() != 1 {
-        return Err(ApiError::Validation(vec![FieldError {
-            pointer: "/shaft_speed_rpm".into(),
-            message: "give the speed one way: shaft_speed_rpm (constant), speed_table or tach".into(),
-        }]));
+        return Err(ApiError::Validation(vec![FieldError::new(
+            "/shaft_speed_rpm".into(),
+            "give the speed one way: shaft_speed_rpm (constant), speed_table or tach".into(),
+        )]));
     }
     if request.tach_pulses_per_rev.is_some() && request.tach.is_none() {
-        return Err(ApiError::Validation(vec![FieldError {
-            pointer: "/tach_pulses_per_rev".into(),
-            message: "applies with tach only".into(),
-        }]));
+        return Err(ApiError::Validation(vec![FieldError::new(
+            "/tach_pulses_per_rev".into(),
+            "applies with tach only".into(),
+        )]));
     }
     let table: Option<Vec<(f64, f64)>> = request.speed_table.map(|t| t.iter().map(|p| (p[0], p[1])).collect());
     let (tach, pulses) = (request.tach, request.tach_pulses_per_rev.unwrap_or(1));
@@ -581,7 +574,7 @@ fn upload_format(media_type: &str) -> Option<Format> {
     ),
     responses(
         (status = 200, description = "The analysis: recording provenance and unit conversion, indicators (with the \
-            ISO 10816-3 zone), the spectrum, fault markers, strongest lines and the diagnosis (`diagnosis.verdict`). \
+            ISO 20816-3 zone), the spectrum, fault markers, strongest lines and the diagnosis (`diagnosis.verdict`). \
             With `Accept: image/svg+xml` the same analysis as a picture: the spectrum of `kind` with its fault markers, \
             the envelope band and the verdict (sized by `width` and `height` on raw uploads)",
             content((Analysis = "application/json"), (String = "image/svg+xml"))),
@@ -603,12 +596,12 @@ pub async fn create_analysis(
     let media = body.media_type.as_deref().unwrap_or("");
     let (analysis, picture) = if is_json(media) {
         if let Some((name, _)) = form_urlencoded::parse(query.as_bytes()).next() {
-            return Err(ApiError::InvalidParameter(FieldError {
-                pointer: format!("/{name}"),
-                message: "query parameters describe raw uploads (CSV, WAV, MAT); a JSON request carries its fields in \
+            return Err(ApiError::InvalidParameter(FieldError::new(
+                format!("/{name}"),
+                "query parameters describe raw uploads (CSV, WAV, MAT); a JSON request carries its fields in \
                           the body"
                     .into(),
-            }));
+            )));
         }
         analyse_json(&app, &body.bytes).await?
     } else if let Some(format) = upload_format(media) {

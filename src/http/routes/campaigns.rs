@@ -14,7 +14,7 @@ use crate::http::state::AppState;
 use crate::http::views::{CampaignList, CampaignStatus, ManifestDocument};
 use crate::plot;
 use crate::store::{CampaignCancel, CampaignId, CampaignQuery, CampaignRecord, CampaignTally, StoreError};
-use crate::validation::FieldError;
+use crate::validation::{FieldError, limit_of};
 use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::{HeaderValue, StatusCode, header};
@@ -24,10 +24,10 @@ use utoipa::{IntoParams, ToSchema};
 
 pub(crate) fn parse_campaign_id(text: &str) -> Result<CampaignId, ApiError> {
     CampaignId::parse_str(text).map_err(|_| {
-        ApiError::InvalidParameter(FieldError {
-            pointer: "/id".into(),
-            message: format!("{text:?} is not a campaign id (a UUID such as 0190b2f4-8c1e-7cc0-a2b5-7f3e1d9c4a10)"),
-        })
+        ApiError::InvalidParameter(FieldError::new(
+            "/id".into(),
+            format!("{text:?} is not a campaign id (a UUID such as 0190b2f4-8c1e-7cc0-a2b5-7f3e1d9c4a10)"),
+        ))
     })
 }
 
@@ -57,16 +57,15 @@ fn status(campaign: &CampaignRecord, tally: &CampaignTally) -> Result<CampaignSt
     Ok(CampaignStatus::of(campaign, &document(campaign)?, tally))
 }
 
-fn refusal(e: PlanError, app: &AppState) -> ApiError {
+fn refusal(e: PlanError) -> ApiError {
     match e {
         PlanError::Invalid(errors) => ApiError::Validation(errors),
-        PlanError::Simulations { errors, causes } => {
-            match crate::http::limits::limit_behind(&causes, &app.config().limits) {
-                Some(hit) => ApiError::OverLimit { errors, limit_name: hit.name, limit: hit.value },
-                None => ApiError::Validation(errors),
-            }
-        }
-        PlanError::OverLimit { errors, limit_name, limit } => ApiError::OverLimit { errors, limit_name, limit },
+        // A record beyond a simulation limit is refused as that limit.
+        PlanError::Simulations { errors, causes } => match limit_of(&causes) {
+            Some(limit) => ApiError::OverLimit { errors, limit },
+            None => ApiError::Validation(errors),
+        },
+        PlanError::OverLimit { errors, limit } => ApiError::OverLimit { errors, limit },
     }
 }
 
@@ -106,7 +105,7 @@ pub async fn create_campaign(
     let planned = tokio::task::spawn_blocking(move || plan(&request, &limits))
         .await
         .map_err(|e| ApiError::Internal(format!("campaign planning failed: {e}")))?
-        .map_err(|e| refusal(e, &app))?;
+        .map_err(refusal)?;
     let kind = match planned.document.request {
         CampaignRequest::Sweep { .. } => "sweep",
         CampaignRequest::Life { .. } => "life",
@@ -194,7 +193,7 @@ pub async fn list_campaigns(
 /// A campaign's status: record counts, progress, ETA, the request with its defaults filled in.
 #[utoipa::path(
     get, path = "/v1/campaigns/{id}", tag = "campaigns",
-    params(("id" = String, Path, description = "Campaign id (UUID)")),
+    params(("id" = uuid::Uuid, Path, description = "Campaign id (UUID)")),
     responses(
         (status = 200, description = "The status", body = CampaignStatus),
         (status = 400, description = "The id is not a UUID", body = Problem, content_type = "application/problem+json"),
@@ -215,7 +214,7 @@ pub async fn get_campaign(
 /// Cancels a campaign's unfinished records, or deletes a finished campaign with all its records.
 #[utoipa::path(
     delete, path = "/v1/campaigns/{id}", tag = "campaigns",
-    params(("id" = String, Path, description = "Campaign id (UUID)")),
+    params(("id" = uuid::Uuid, Path, description = "Campaign id (UUID)")),
     responses(
         (status = 202, description = "Records were unfinished: queued ones are cancelled, running ones stop within \
             about a second; finished records stay (DELETE again to delete the campaign)", body = CampaignStatus),
@@ -275,7 +274,7 @@ impl QueryParams for ManifestParams {}
 /// seed, status and indicators.
 #[utoipa::path(
     get, path = "/v1/campaigns/{id}/manifest", tag = "campaigns",
-    params(("id" = String, Path, description = "Campaign id (UUID)"), ManifestParams),
+    params(("id" = uuid::Uuid, Path, description = "Campaign id (UUID)"), ManifestParams),
     responses(
         (status = 200, description = "The manifest. Columns: index, id, status, seed, one per axis (named by its \
             pointer), fault_location, fault_size_mm, shaft_speed_rpm, radial_load_n, ftf_hz, bsf_hz, bpfo_hz, bpfi_hz, \
@@ -355,7 +354,7 @@ impl QueryParams for TrendParams {
 /// service's diagnosis first names the fault; each indicator's monotonicity and trendability.
 #[utoipa::path(
     get, path = "/v1/campaigns/{id}/trend", tag = "campaigns",
-    params(("id" = String, Path, description = "Campaign id (UUID) of a life"), TrendParams),
+    params(("id" = uuid::Uuid, Path, description = "Campaign id (UUID) of a life"), TrendParams),
     responses(
         (status = 200, description = "The trend. CSV: one row per snapshot with the columns index, time_h, \
             fault_size_mm, rul_h, status, id and the manifest's channel columns (the scores and detections are in \
@@ -409,10 +408,10 @@ fn trend_picture(report: &TrendDocument, indicator: Option<&str>, size: plot::Si
     let indicator = match indicator {
         Some(name) if numeric.contains(&name) => name,
         Some(name) => {
-            return Err(ApiError::Validation(vec![FieldError {
-                pointer: "/indicator".into(),
-                message: format!("{name:?} is no numeric indicator of this life; one of {numeric:?}"),
-            }]));
+            return Err(ApiError::Validation(vec![FieldError::new(
+                "/indicator".into(),
+                format!("{name:?} is no numeric indicator of this life; one of {numeric:?}"),
+            )]));
         }
         None => numeric.iter().copied().find(|n| n.contains(".rms_")).or(numeric.first().copied()).unwrap_or(""),
     };

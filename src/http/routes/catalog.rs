@@ -38,7 +38,8 @@ pub async fn get_bearing(Path(designation): Path<String>) -> Result<Json<Bearing
 #[serde(deny_unknown_fields)]
 #[into_params(parameter_in = Query)]
 pub struct FrequencyParams {
-    /// Shaft speed (rpm), in (0, 100000].
+    /// Shaft speed (rpm), in (0, 100000]; required.
+    #[param(required = true, exclusive_minimum = 0.0, maximum = 100000.0)]
     pub shaft_speed_rpm: Option<f64>,
 }
 
@@ -63,10 +64,10 @@ pub async fn get_frequencies(
 ) -> Result<Json<BearingFrequencies>, ApiError> {
     let entry = find(&designation)?;
     let Some(rpm) = params.shaft_speed_rpm else {
-        return Err(ApiError::Validation(vec![FieldError {
-            pointer: "/shaft_speed_rpm".into(),
-            message: "required, e.g. ?shaft_speed_rpm=1797".into(),
-        }]));
+        return Err(ApiError::Validation(vec![FieldError::new(
+            "/shaft_speed_rpm".into(),
+            "required, e.g. ?shaft_speed_rpm=1797".into(),
+        )]));
     };
     let mut errors = FieldErrors::new();
     errors.check_positive("/shaft_speed_rpm", rpm, 100_000.0, "rpm");

@@ -40,7 +40,7 @@ impl QueryParams for DatasetParams {}
 /// The campaign's signals and labels as a NumPy `.npz`, streamed as records finish.
 #[utoipa::path(
     get, path = "/v1/campaigns/{id}/dataset", tag = "campaigns",
-    params(("id" = String, Path, description = "Campaign id (UUID)"), DatasetParams),
+    params(("id" = uuid::Uuid, Path, description = "Campaign id (UUID)"), DatasetParams),
     responses(
         (status = 200, description = "A NumPy .npz (`numpy.load` opens it): `<channel>.npy` float32 (records, samples) \
             per channel in the channel's unit, NaN past a record's end and for records that did not succeed; then \
@@ -67,8 +67,8 @@ pub async fn get_dataset(
     let (campaign, _) = visible_campaign(&app, &principal, id).await?;
     let document = document(&campaign)?;
     let records = records_of(&**app.store(), &campaign).await?;
-    let shape = shape(&records)
-        .map_err(|message| ApiError::Validation(vec![FieldError { pointer: "/format".into(), message }]))?;
+    let shape =
+        shape(&records).map_err(|message| ApiError::Validation(vec![FieldError::new("/format".into(), message)]))?;
     let (tx, body) = channel_body();
     let store = Arc::clone(app.store());
     tokio::spawn(async move {

@@ -84,9 +84,7 @@ pub async fn create_key(
     body: JsonBody<NewKey>,
 ) -> Result<Response, ApiError> {
     let (key, record) = issue_key(app.store().as_ref(), body.value).await.map_err(|e| match e {
-        IssueError::Invalid((pointer, message)) => {
-            ApiError::Validation(vec![FieldError { pointer: pointer.into(), message }])
-        }
+        IssueError::Invalid((pointer, message)) => ApiError::Validation(vec![FieldError::new(pointer.into(), message)]),
         IssueError::Random(why) => ApiError::Internal(why),
         IssueError::Store(e) => e.into(),
     })?;

@@ -9,9 +9,10 @@ use crate::http::error::ApiError;
 use crate::http::extract::{Params, QueryParams, parse_job_id};
 use crate::http::problem::Problem;
 use crate::http::series::Selection;
-use crate::http::spectrum_params::{BandOrigin, SpectrumParams, validate};
+use crate::http::spectrum_params::{BandOrigin, SpectrumParams, speed_varies, validate};
 use crate::http::state::AppState;
 use crate::plot::{self, Caption, Size, Trace};
+use crate::signal::SpectrumKind;
 use crate::store::{JobRecord, JobStatus, read_channel};
 use crate::validation::FieldError;
 use axum::body::Bytes;
@@ -89,8 +90,7 @@ pub fn picture_size(width: Option<u32>, height: Option<u32>) -> Result<Size, Vec
         None => default,
         Some(v) if (min..=max).contains(&v) => v,
         Some(v) => {
-            errors
-                .push(FieldError { pointer: format!("/{name}"), message: format!("{v} px is outside {min}..={max}") });
+            errors.push(FieldError::new(format!("/{name}"), format!("{v} px is outside {min}..={max}")));
             default
         }
     };
@@ -198,12 +198,14 @@ fn refuse_unused(kind: PlotKind, params: &PlotParams) -> Result<(), ApiError> {
     let errors: Vec<FieldError> = given
         .iter()
         .filter(|(_, given, applies)| *given && !*applies)
-        .map(|(name, _, _)| FieldError {
-            pointer: format!("/{name}"),
-            message: format!(
-                "does not apply to kind={}",
-                serde_json::to_value(kind).unwrap_or_default().as_str().unwrap_or("?")
-            ),
+        .map(|(name, _, _)| {
+            FieldError::new(
+                format!("/{name}"),
+                format!(
+                    "does not apply to kind={}",
+                    serde_json::to_value(kind).unwrap_or_default().as_str().unwrap_or("?")
+                ),
+            )
         })
         .collect();
     if errors.is_empty() { Ok(()) } else { Err(ApiError::Validation(errors)) }
@@ -216,19 +218,14 @@ async fn draw_spectrum(
     params: &PlotParams,
     size: Size,
 ) -> Result<String, ApiError> {
-    let variable_speed = record
-        .request
-        .pointer("/operating/speed_profile/kind")
-        .and_then(Value::as_str)
-        .is_some_and(|k| k != "constant");
-    let spectrum_kind = match (kind, variable_speed) {
-        (PlotKind::Spectrum, false) => "fft",
-        (PlotKind::Spectrum, true) => "order",
-        (_, false) => "envelope",
-        (_, true) => "order_envelope",
+    let spectrum_kind = match (kind, speed_varies(record)) {
+        (PlotKind::Spectrum, false) => SpectrumKind::Fft,
+        (PlotKind::Spectrum, true) => SpectrumKind::Order,
+        (_, false) => SpectrumKind::Envelope,
+        (_, true) => SpectrumKind::OrderEnvelope,
     };
     let spectrum_params = SpectrumParams {
-        kind: Some(spectrum_kind.into()),
+        kind: Some(spectrum_kind),
         channel: params.channel.clone(),
         band_low_hz: params.band_low_hz,
         band_high_hz: params.band_high_hz,
@@ -306,11 +303,10 @@ fn fault_size_picture(record: &JobRecord, params: &PlotParams, size: Size) -> Re
     let sizes = crate::sim::prepare::fault_size_mm(&sim.config, &times)
         .map_err(|e| ApiError::Internal(format!("the size law does not evaluate: {e}")))?
         .ok_or_else(|| {
-            ApiError::Validation(vec![FieldError {
-                pointer: "/kind".into(),
-                message: "this simulation has a healthy bearing (fault.location = none): it has no fault size to draw"
-                    .into(),
-            }])
+            ApiError::Validation(vec![FieldError::new(
+                "/kind".into(),
+                "this simulation has a healthy bearing (fault.location = none): it has no fault size to draw".into(),
+            )])
         })?;
     let law = record.request.pointer("/fault/size/law").and_then(Value::as_str).unwrap_or("?");
     let trace = Trace { quantity: "defect length", unit: "mm", start_s: first, step_s: step, values: &sizes };
@@ -325,7 +321,7 @@ fn fault_size_picture(record: &JobRecord, params: &PlotParams, size: Size) -> Re
 /// A picture of a finished simulation: waveform, spectrum, envelope spectrum or fault size, as SVG.
 #[utoipa::path(
     get, path = "/v1/simulations/{id}/plot", tag = "analysis",
-    params(("id" = String, Path, description = "Simulation id (UUID)"), PlotParams),
+    params(("id" = uuid::Uuid, Path, description = "Simulation id (UUID)"), PlotParams),
     responses(
         (status = 200, description = "An SVG picture: axes with units, a title naming bearing, speed, load, fault and \
             size. Spectra mark every fault frequency in range at its expected position (1xBPFO, 2xBPFO, BPFI and its \

@@ -29,7 +29,7 @@ const MAX_IDEMPOTENCY_KEY: usize = 255;
 
 fn idempotency_tag(headers: &HeaderMap, request: &SimulationRequest) -> Result<Option<IdempotencyTag>, ApiError> {
     let Some(value) = headers.get("idempotency-key") else { return Ok(None) };
-    let bad = |message: String| ApiError::InvalidParameter(FieldError { pointer: "/Idempotency-Key".into(), message });
+    let bad = |message: String| ApiError::InvalidParameter(FieldError::new("/Idempotency-Key".into(), message));
     let key = value.to_str().map_err(|_| bad("the Idempotency-Key header must be visible ASCII".into()))?;
     if key.is_empty() || key.len() > MAX_IDEMPOTENCY_KEY {
         return Err(bad(format!(
@@ -70,8 +70,9 @@ pub(crate) fn simulation_job(
     post, path = "/v1/simulations", tag = "simulations",
     request_body(content = SimulationRequest, content_type = "application/json",
         description = "Every field optional; defaults reproduce the paper's first case. Unknown fields are refused."),
-    params(("Idempotency-Key" = Option<String>, Header,
-        description = "Repeating a request with the same key and body returns the same job; another body gets 422")),
+    params(("Idempotency-Key" = Option<String>, Header, min_length = 1, max_length = 255, pattern = "^[\\x21-\\x7e]+$",
+        description = "Repeating a request with the same key and body returns the same job; another body gets 422. \
+            1 to 255 visible ASCII characters")),
     responses(
         (status = 202, description = "Queued (or, with a known Idempotency-Key, the earlier job)", body = SimulationStatus,
             headers(("Location" = String, description = "The job's status URL"))),
@@ -107,10 +108,7 @@ pub async fn create_simulation(
     let simulation = tokio::task::spawn_blocking(move || normalize(&request, &limits))
         .await
         .map_err(|e| ApiError::Internal(format!("normalisation task failed: {e}")))?
-        .map_err(|errors| match crate::http::limits::limit_behind(&errors, &app.config().limits) {
-            Some(hit) => ApiError::OverLimit { errors, limit_name: hit.name, limit: hit.value },
-            None => ApiError::Validation(errors),
-        })?;
+        .map_err(ApiError::refusal)?;
     let mut job = simulation_job(simulation, &app, &principal)?;
     job.idempotency = tag;
     match app.queue().submit(job).await.map_err(|e| ApiError::from_submit(e, retry_after_s))? {
@@ -169,7 +167,7 @@ pub async fn list_simulations(
 /// A simulation's status, progress, normalized request and outcome.
 #[utoipa::path(
     get, path = "/v1/simulations/{id}", tag = "simulations",
-    params(("id" = String, Path, description = "Simulation id (UUID)")),
+    params(("id" = uuid::Uuid, Path, description = "Simulation id (UUID)")),
     responses(
         (status = 200, description = "The status", body = SimulationStatus),
         (status = 400, description = "The id is not a UUID", body = Problem, content_type = "application/problem+json"),
@@ -189,7 +187,7 @@ pub async fn get_simulation(
 /// Cancels a queued or running simulation, or deletes a finished one.
 #[utoipa::path(
     delete, path = "/v1/simulations/{id}", tag = "simulations",
-    params(("id" = String, Path, description = "Simulation id (UUID)")),
+    params(("id" = uuid::Uuid, Path, description = "Simulation id (UUID)")),
     responses(
         (status = 200, description = "Was queued: now cancelled", body = SimulationStatus),
         (status = 202, description = "Is running: it stops within one step batch", body = SimulationStatus),
@@ -243,7 +241,7 @@ impl QueryParams for SeriesParams {}
 /// The signal, streamed chunk by chunk; while the job runs, NDJSON and CSV follow it live to its end.
 #[utoipa::path(
     get, path = "/v1/simulations/{id}/series", tag = "simulations",
-    params(("id" = String, Path, description = "Simulation id (UUID)"), SeriesParams),
+    params(("id" = uuid::Uuid, Path, description = "Simulation id (UUID)"), SeriesParams),
     responses(
         (status = 200, description = "The signal. NDJSON: a `header` line, `chunk` lines (`samples` keyed by channel, \
             in the channel's unit), then an `end` line with the sample count, or an `error` line (a problem) if the job \
@@ -309,16 +307,16 @@ pub async fn get_series(
             let fs = selection.sample_rate_hz;
             let rate = fs.round();
             if (fs - rate).abs() > 1e-9 || rate > f64::from(u32::MAX) {
-                return Err(ApiError::Validation(vec![FieldError {
-                    pointer: "/format".into(),
-                    message: format!("WAV needs an integer sample rate; this signal is at {fs} Hz"),
-                }]));
+                return Err(ApiError::Validation(vec![FieldError::new(
+                    "/format".into(),
+                    format!("WAV needs an integer sample rate; this signal is at {fs} Hz"),
+                )]));
             }
             let encoder = WavEncoder::new(selection.channels.len(), frames, rate as u32).ok_or_else(|| {
-                ApiError::Validation(vec![FieldError {
-                    pointer: "/format".into(),
-                    message: "the selection is larger than a WAV file can hold (4 GiB); narrow start_s/end_s".into(),
-                }])
+                ApiError::Validation(vec![FieldError::new(
+                    "/format".into(),
+                    "the selection is larger than a WAV file can hold (4 GiB); narrow start_s/end_s".into(),
+                )])
             })?;
             tokio::spawn(follow(store, id, selection, Box::new(encoder), tx, app.closing()));
         }
@@ -345,8 +343,8 @@ impl QueryParams for EventsParams {}
 #[utoipa::path(
     get, path = "/v1/simulations/{id}/events", tag = "simulations",
     params(
-        ("id" = String, Path, description = "Simulation id (UUID)"),
-        ("Last-Event-ID" = Option<String>, Header, description = "Resume after this event id: an integer the \
+        ("id" = uuid::Uuid, Path, description = "Simulation id (UUID)"),
+        ("Last-Event-ID" = Option<String>, Header, pattern = "^[0-9]{1,19}$", description = "Resume after this event id: an integer the \
             stream sent (at most the last chunk's id, or the `done`/`error` id once the job ended)"),
     ),
     responses(
@@ -368,7 +366,7 @@ pub async fn get_events(
 ) -> Result<Response, ApiError> {
     let id = parse_job_id(&id)?;
     visible_job(&app, &principal, id).await?;
-    let bad_id = |message: String| ApiError::InvalidParameter(FieldError { pointer: "/Last-Event-ID".into(), message });
+    let bad_id = |message: String| ApiError::InvalidParameter(FieldError::new("/Last-Event-ID".into(), message));
     let last = match headers.get("last-event-id") {
         None => 0,
         Some(v) => v

@@ -1,8 +1,10 @@
-//! Vibration severity zones of ISO 10816-3 for broadband velocity RMS on bearing housings.
+//! Vibration severity zones of ISO 20816-3:2022 for broadband velocity RMS on bearing housings. It
+//! replaced ISO 10816-3:2009 for these machines and kept its zone boundaries (Annex A), so the zones
+//! are named after the current standard; responses still carry them under the old name too.
 
 use serde::{Deserialize, Serialize};
 
-/// Machine group of ISO 10816-3.
+/// Machine group of ISO 20816-3 (as of ISO 10816-3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MachineGroup {
@@ -13,7 +15,7 @@ pub enum MachineGroup {
     Group2,
 }
 
-/// Support flexibility of ISO 10816-3.
+/// Support flexibility of ISO 20816-3 (as of ISO 10816-3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Support {
@@ -24,7 +26,7 @@ pub enum Support {
     Flexible,
 }
 
-/// Evaluation zone of ISO 10816-3.
+/// Evaluation zone of ISO 20816-3 (as of ISO 10816-3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 pub enum Zone {
     /// Newly commissioned machines.
@@ -49,10 +51,11 @@ pub struct ZoneBoundaries {
 }
 
 /// Where the thresholds come from, and where they do not apply.
-pub const SOURCE_NOTE: &str = "Zone boundaries of ISO 10816-3:2009, Annex A (Table A.1 group 1, Table A.2 group 2): \
-broadband r.m.s. velocity on the bearing housings of machines of 15 kW to 50 MW running at 120-15000 r/min, measured \
-10-1000 Hz above 600 r/min. ISO 20816-3:2022 supersedes it with the same values. They judge a whole machine in situ: \
-they do not apply to smaller machines, to other measurement positions, or to a simulated ring acceleration.";
+pub const SOURCE_NOTE: &str = "Zone boundaries of ISO 20816-3:2022, which superseded ISO 10816-3:2009 and kept the \
+values of its Annex A (Table A.1 group 1, Table A.2 group 2): broadband r.m.s. velocity on the bearing housings of \
+machines of 15 kW to 50 MW running at 120-15000 r/min, measured 10-1000 Hz above 600 r/min. They judge a whole \
+machine in situ: they do not apply to smaller machines, to other measurement positions, or to a simulated ring \
+acceleration.";
 
 impl ZoneBoundaries {
     /// The boundaries of a group and support.
