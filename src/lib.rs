@@ -8,6 +8,7 @@ pub mod bearing;
 pub mod campaign;
 pub mod cli;
 pub mod config;
+pub mod fuzz;
 pub mod http;
 pub mod jobs;
 pub mod model;
