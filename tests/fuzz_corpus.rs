@@ -24,16 +24,11 @@ fn replay(target: Target, folder: &str) -> usize {
 }
 
 #[test]
-fn every_targets_corpus_passes_its_checks() {
+fn every_targets_corpus_and_every_crash_found_pass_their_checks() {
     for target in Target::ALL {
         let replayed = replay(target, "corpus");
         assert!(replayed >= 5, "{}: only {replayed} corpus inputs in fuzz/corpus/{}", target.name(), target.name());
+        // Inputs a fuzzer crashed on, kept after their fix (a target may have none).
+        replay(target, "regressions");
     }
-}
-
-#[test]
-fn every_crash_the_fuzzers_found_stays_fixed() {
-    let replayed: usize = Target::ALL.iter().map(|&t| replay(t, "regressions")).sum();
-    // The regressions folder holds only what a fuzzer crashed on; none is a pass, not a skip.
-    println!("{replayed} regression inputs replayed");
 }
