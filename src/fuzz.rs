@@ -3,7 +3,7 @@
 //! property of an accepted value holding, or refuses it with a short typed error; a panic, an
 //! unbounded message or an accepted value that breaks a property is a finding.
 //!
-//! `fuzz/` (cargo fuzz, libFuzzer) drives these with coverage-guided input; `tests/fuzz_corpus.rs`
+//! `fuzz/` (cargo fuzz, libFuzzer) drives these with coverage-guided input; `tests/integration/fuzz_corpus.rs`
 //! replays the committed corpus and every input a fuzzer ever crashed on through the same checks,
 //! so `cargo test` keeps them fixed. docs/operations.md says how to run the fuzzers.
 

@@ -67,7 +67,7 @@ pub struct DiagnosisSettings {
 }
 
 /// Default `min_prominence`: ten times the floor's squared-envelope amplitude (10 dB, the
-/// squared envelope being a power-like quantity, as `tests/physics.rs` counts decibels).
+/// squared envelope being a power-like quantity, as `tests/integration/physics.rs` counts decibels).
 pub const DEFAULT_MIN_PROMINENCE: f64 = 10.0;
 /// Default `min_modulation`.
 pub const DEFAULT_MIN_MODULATION: f64 = 0.02;

@@ -1064,7 +1064,7 @@ mod tests {
     }
 
     /// DESIGN.md's "The simulation request" example, copied verbatim (one copy for every test).
-    const DESIGN_MD_EXAMPLE: &str = include_str!("../../tests/fixtures/design_md_request.json");
+    const DESIGN_MD_EXAMPLE: &str = include_str!("../../tests/integration/fixtures/design_md_request.json");
 
     #[test]
     fn design_md_example_is_accepted_and_is_the_default_case() {

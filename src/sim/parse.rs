@@ -115,7 +115,7 @@ mod tests {
 
     #[test]
     fn a_full_design_md_request_parses() {
-        let body = include_str!("../../tests/fixtures/design_md_request.json");
+        let body = include_str!("../../tests/integration/fixtures/design_md_request.json");
         let req: SimulationRequest = parse_json(body.as_bytes()).unwrap();
         assert_eq!(req.seed, Some(0));
         assert_eq!(req.fault.unwrap().size, Some(crate::sim::SizeSpec::Constant { size_mm: 0.3 }));

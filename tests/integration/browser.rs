@@ -5,10 +5,7 @@
 //! Screenshots go to target/browser/. Without chromedriver the tests say so and skip;
 //! SPALL_REQUIRE_BROWSER=1 (set by .ci/run) makes that a failure.
 
-mod common;
-mod data;
-
-use common::*;
+use crate::common::*;
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::json;
 use std::net::TcpListener;
@@ -41,7 +38,14 @@ fn find_program(name: &str) -> Option<PathBuf> {
 }
 
 /// chromedriver and chromium, or `None` (the test skips) unless SPALL_REQUIRE_BROWSER=1.
+///
+/// The port is picked by binding port 0 and letting it go, so in the gap another test's server
+/// (or another chromedriver) may take it: chromedriver then exits ("port not available") while
+/// the port still answers. So a driver counts as started only when *this* child is alive and
+/// `/status` on its port says it is a ChromeDriver ready for sessions; otherwise try a new port.
+/// One driver starts at a time, so two starting drivers never race each other for a port.
 fn driver() -> Option<Driver> {
+    static STARTING: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let required = std::env::var("SPALL_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
     let (Some(chromedriver), true) = (find_program("chromedriver"), std::path::Path::new(CHROMIUM).is_file()) else {
         assert!(!required, "SPALL_REQUIRE_BROWSER=1 but chromedriver or {CHROMIUM} is missing");
@@ -50,20 +54,71 @@ fn driver() -> Option<Driver> {
         );
         return None;
     };
-    let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let child = Command::new(chromedriver)
-        .arg(format!("--port={port}"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("chromedriver starts");
-    let driver = Driver { child, port };
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(Instant::now() < deadline, "chromedriver did not listen on {port}");
-        std::thread::sleep(Duration::from_millis(50));
+    let _one_at_a_time = STARTING.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let mut tried = Vec::new();
+    for _ in 0..5 {
+        let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let child = Command::new(&chromedriver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromedriver starts");
+        let mut driver = Driver { child, port };
+        match driver.wait_ready(Duration::from_secs(20)) {
+            Ok(()) => return Some(driver),
+            Err(why) => tried.push(format!("port {port}: {why}")),
+        }
     }
-    Some(driver)
+    panic!("chromedriver never became ready: {}", tried.join("; "));
+}
+
+impl Driver {
+    /// Until this child answers `/status` as ready, or exits, or `within` passes.
+    fn wait_ready(&mut self, within: Duration) -> Result<(), String> {
+        let deadline = Instant::now() + within;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return Err(format!("chromedriver exited ({status})"));
+            }
+            if let Some(answer) = http_get_status(self.port)
+                && answer.contains("\"ready\":true")
+            {
+                // Ours, not a neighbour on a port it lost: still running after it answered.
+                std::thread::sleep(Duration::from_millis(100));
+                return match self.child.try_wait().unwrap() {
+                    None => Ok(()),
+                    Some(status) => Err(format!("chromedriver exited ({status}) while the port answered")),
+                };
+            }
+            if Instant::now() > deadline {
+                return Err(format!("no ready /status within {within:?}"));
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+/// What answers `GET /status` on a local port (status line, headers, body so far), if anything
+/// there speaks. chromedriver keeps the connection open after its answer, so this reads until the
+/// answer says ready, the peer closes, or a short timeout.
+fn http_get_status(port: u16) -> Option<String> {
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+    stream.set_read_timeout(Some(Duration::from_millis(500))).ok()?;
+    stream.write_all(b"GET /status HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n").ok()?;
+    let mut response = Vec::new();
+    let mut buffer = [0u8; 4096];
+    loop {
+        match stream.read(&mut buffer) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => response.extend_from_slice(&buffer[..n]),
+        }
+        if String::from_utf8_lossy(&response).contains("\"ready\":true") {
+            break;
+        }
+    }
+    (!response.is_empty()).then(|| String::from_utf8_lossy(&response).into_owned())
 }
 
 async fn browser(driver: &Driver) -> Client {
@@ -178,7 +233,7 @@ async fn the_page_simulates_the_paper_preset_and_shows_outer_race() {
 
 #[tokio::test]
 async fn the_page_turns_a_cwru_recording_into_its_verdict() {
-    let Some(path) = data::cwru_file("130_outer_race_007_at6.mat") else { return };
+    let Some(path) = crate::data::cwru_file("130_outer_race_007_at6.mat") else { return };
     let Some(driver) = driver() else { return };
     let server = start(test_config(), sine_work(256, None)).await;
     let c = browser(&driver).await;

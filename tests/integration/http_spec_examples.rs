@@ -1,14 +1,12 @@
 //! Every JSON request example in the committed OpenAPI document is accepted as sent: what the
 //! docs page's "Try it out" pre-fills, or a client generated from the spec, must work.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[tokio::test]
 async fn every_request_body_example_in_the_spec_is_accepted() {
     let spec: serde_json::Value =
-        serde_json::from_str(include_str!("../api/openapi.json")).expect("api/openapi.json is JSON");
+        serde_json::from_str(include_str!("../../api/openapi.json")).expect("api/openapi.json is JSON");
     let server = start_real(test_config()).await;
     let mut posted = Vec::new();
     for (path, operations) in spec["paths"].as_object().expect("paths") {

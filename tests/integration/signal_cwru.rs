@@ -5,12 +5,10 @@ use spall::bearing::{FaultFrequencies, catalog};
 use spall::signal::recording::{DecodeOptions, Format, Recording, Unit, decode};
 use spall::signal::{AnalysisOptions, Band, SpectrumPlanner, Verdict, Window, analyze, squared_envelope_spectrum};
 
-mod data;
-
 /// The drive-end signal (g -> m/s^2) and the file's own speed, or `None` (with a loud message)
 /// when the data folder is absent.
 fn load(file: &str, id: &str) -> Option<(Recording, f64)> {
-    let path = data::cwru_file(file)?;
+    let path = crate::data::cwru_file(file)?;
     let bytes = std::fs::read(&path).expect("readable data file");
     let options = DecodeOptions::new(Unit::G).with_sample_rate(12_000.0);
     let signal = decode(&bytes, Format::Mat, &options.clone().with_variable(format!("X{id}_DE_time"))).unwrap();

@@ -1,9 +1,7 @@
 //! Browsers and sloppy URLs: CORS for the configured origins only (none by default), and the
 //! trailing-slash form of every API route answered like the route itself.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::json;
 
 const DASHBOARD: &str = "https://dash.example.com";

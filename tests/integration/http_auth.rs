@@ -5,10 +5,9 @@
 //! job still starts; `spall keys` works beside a running server; no keys on a network address is
 //! refused at start.
 
-mod common;
-
-use common::stores::{Backend, TestStore};
-use common::{TestServer, sine_work, start_on, test_config};
+use crate::common::stores::{Backend, TestStore};
+use crate::common::{TestServer, sine_work, start_on, test_config};
+use crate::per_backend;
 use serde_json::{Value, json};
 use spall::auth::{Access, NewKey, ROUTE_RULES, issue_key, required_access};
 use spall::config::{AuthMode, Config};
@@ -371,7 +370,7 @@ async fn spall_keys_create_list_and_revoke_beside_a_running_server() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("spall.db");
     let env = [("SPALL_STORE__PATH", db.display().to_string()), ("SPALL_AUTH__MODE", "api_key".to_string())];
-    let server = common::binary::Binary::start(&env);
+    let server = crate::common::binary::Binary::start(&env);
     let keys = |args: &[&str]| {
         let output = std::process::Command::new(env!("CARGO_BIN_EXE_spall"))
             .arg("keys")

@@ -5,8 +5,6 @@ use spall::signal::synthetic::{ImpulseTrain, Noise, add};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-mod data;
-
 fn spall(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_spall")).args(args).output().expect("the spall binary runs")
 }
@@ -204,7 +202,7 @@ fn analyze_refuses_missing_and_corrupt_files() {
 
 #[test]
 fn analyze_cwru_130_prints_the_verdict_where_the_api_puts_it() {
-    let Some(path) = data::cwru_file("130_outer_race_007_at6.mat") else { return };
+    let Some(path) = crate::data::cwru_file("130_outer_race_007_at6.mat") else { return };
     let file = path.to_str().unwrap();
     let args = ["analyze", file, "--bearing", "6205-2RS JEM", "--rpm", "1796", "--unit", "g"];
     // The .mat carries no sample rate, and holds several variables

@@ -1,9 +1,7 @@
 //! The OpenAPI document: committed = generated, every endpoint of DESIGN.md documented with its
 //! problem responses, served at /openapi.json, and a /docs page that needs nothing from the internet.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::Value;
 
 fn generated() -> Value {

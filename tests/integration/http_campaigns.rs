@@ -3,9 +3,7 @@
 //! same signals again, refusals name the axis values and the limits, and a campaign is cancelled and
 //! then deleted with its records.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::{Value, json};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -145,7 +143,7 @@ async fn a_sweep_runs_end_to_end_and_its_manifest_labels_every_record() {
 
     // The dataset: one float32 array per channel (records x samples) and the manifest's labels.
     let bytes = dataset(&server, &id).await;
-    let arrays = common::npz::read(&bytes);
+    let arrays = crate::common::npz::read(&bytes);
     let names: Vec<&str> = arrays.iter().map(|a| a.name.as_str()).collect();
     assert_eq!(
         names,
@@ -335,7 +333,7 @@ async fn a_life_runs_to_failure_and_its_remaining_life_counts_down() {
             rows[0][indicator]
         );
     }
-    let arrays = common::npz::read(&dataset(&server, id).await);
+    let arrays = crate::common::npz::read(&dataset(&server, id).await);
     let array = |name: &str| arrays.iter().find(|a| a.name == name).unwrap_or_else(|| panic!("no {name}"));
     // (The manifest was read without serde_json's float_roundtrip: within an ulp or two.)
     for name in ["time_h", "rul_h"] {
@@ -436,7 +434,7 @@ async fn a_campaign_is_cancelled_then_deleted_with_its_records() {
     assert_eq!((done["status"].as_str(), done["counts"]["cancelled"].as_u64()), (Some("cancelled"), Some(3)));
     gate.store(true, Ordering::Relaxed);
     // Cancelled records are NaN rows of the dataset; their labels say why.
-    let arrays = common::npz::read(&dataset(&server, id).await);
+    let arrays = crate::common::npz::read(&dataset(&server, id).await);
     assert!(arrays[0].f32().iter().all(|v| v.is_nan()), "{}", arrays[0].name);
     assert_eq!(arrays.iter().find(|a| a.name == "status").unwrap().strings(), ["cancelled"; 3]);
     let r = server.client.delete(server.url(&format!("/v1/campaigns/{id}"))).send().await.unwrap();

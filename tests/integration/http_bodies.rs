@@ -2,9 +2,7 @@
 //! body is read, and a body that stalls gets 408. Spoken over raw TCP, since an HTTP client library
 //! will not send a body shorter than its own Content-Length.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::Value;
 use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};

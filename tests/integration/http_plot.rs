@@ -2,11 +2,8 @@
 //! case, fault markers stand at the kinematic frequencies (detected ones in red), the verdict is in
 //! the corner; a measured recording becomes a picture with one `Accept: image/svg+xml` upload.
 
-mod common;
-mod data;
-
-use common::svg::{Picture, Text};
-use common::*;
+use crate::common::svg::{Picture, Text};
+use crate::common::*;
 use serde_json::{Value, json};
 
 /// The detected-marker red and the undetected grey of the light theme.
@@ -214,7 +211,7 @@ async fn plot_parameters_are_checked_by_name() {
 
 #[tokio::test]
 async fn a_cwru_recording_becomes_a_picture_in_one_upload() {
-    let Some(path) = data::cwru_file("130_outer_race_007_at6.mat") else { return };
+    let Some(path) = crate::data::cwru_file("130_outer_race_007_at6.mat") else { return };
     let bytes = std::fs::read(&path).unwrap();
     let server = start(test_config(), sine_work(256, None)).await;
     let query = "bearing=6205-2RS%20JEM&shaft_speed_rpm=1796&unit=g&sample_rate_hz=12000&variable=X130_DE_time";

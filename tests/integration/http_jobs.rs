@@ -2,9 +2,7 @@
 //! job runs): queue limits, idempotency, listing, events and their resumption, failures and panics,
 //! shutdown and draining. The real simulation is exercised end to end in `http_simulation.rs`.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::{Value, json};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -7,9 +7,8 @@
 //! queued quotas, round-robin claims across tenants with running caps, tenants in listings and
 //! tombstones; API keys stored as hashes and revoked.
 
-mod common;
-
-use common::stores::{Backend, TestStore, fresh};
+use crate::common::stores::{Backend, TestStore, fresh};
+use crate::per_backend;
 use spall::store::{
     Admit, AttemptEnd, Beat, CampaignCancel, CampaignLink, CampaignQuery, CampaignRecord, CampaignTally, CancelOutcome,
     ChunkRead, Finish, IdempotencyTag, Inserted, Instance, JobFailure, JobId, JobPayload, JobRecord, JobStatus,

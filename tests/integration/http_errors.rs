@@ -1,9 +1,7 @@
 //! Bad requests: each gets the right 4xx problem document, with a pointer where a field is at fault,
 //! and the server keeps serving.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::{Value, json};
 
 /// One bad request and what it must get.

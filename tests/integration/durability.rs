@@ -3,13 +3,11 @@
 //! killed mid-job and B finishing it, a cancel through B stopping a job on A); 200 short jobs through two
 //! replicas, each run exactly once; a campaign killed mid-way on SQLite that finishes after the restart
 //! with every record once. The PostgreSQL tests need `SPALL_TEST_DATABASE_URL` (see
-//! `tests/common/stores.rs`).
+//! `tests/integration/common/stores.rs`).
 
-mod common;
-
-use common::binary::Binary;
-use common::stores::{fresh_schema, postgres_url};
-use common::{LineReader, ndjson_columns};
+use crate::common::binary::Binary;
+use crate::common::stores::{fresh_schema, postgres_url};
+use crate::common::{LineReader, ndjson_columns};
 use serde_json::{Value, json};
 use std::time::{Duration, Instant};
 

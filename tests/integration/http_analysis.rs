@@ -3,10 +3,7 @@
 //! `POST /v1/analyses` give the same analysis; a CWRU outer-race recording uploaded as its .mat
 //! file is diagnosed `outer_race`.
 
-mod common;
-mod data;
-
-use common::*;
+use crate::common::*;
 use serde_json::{Value, json};
 
 fn f(v: &Value) -> f64 {
@@ -104,7 +101,7 @@ async fn the_spectrum_of_an_outer_race_job_marks_bpfo_and_posting_its_samples_gi
 
 #[tokio::test]
 async fn a_cwru_outer_race_recording_uploaded_as_mat_is_diagnosed_outer_race() {
-    let Some(path) = data::cwru_file("130_outer_race_007_at6.mat") else { return };
+    let Some(path) = crate::data::cwru_file("130_outer_race_007_at6.mat") else { return };
     let bytes = std::fs::read(&path).unwrap();
     let server = start(test_config(), sine_work(256, None)).await;
     let upload = |query: &str| {

@@ -4,9 +4,7 @@
 //! work and a summary computed from the signal; a long job streams chunks while it runs and stops
 //! when cancelled.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::{Value, json};
 
 /// Every null in a document, by the key it sits under (a filled-in request has none).

@@ -2,9 +2,7 @@
 //! very bytes the service streams for the same request, a run killed with SIGKILL resumed on the
 //! same folder to the same bytes, and refusals of a bad request or a folder holding another campaign.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
