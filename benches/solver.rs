@@ -11,7 +11,7 @@
 //! printed with the figures.
 
 use spall::model::{BearingSystem, RING_X, RING_Y};
-use spall::sim::prepare::{prepare, scheme};
+use spall::sim::prepare::prepare;
 use spall::sim::{Flow, Limits, Simulation, SimulationRequest, normalize, parse_json, run};
 use spall::solver::{Decimator, NewmarkStepper, NewtonOptions, NewtonWeights, SecondOrderSystem};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -154,7 +154,7 @@ fn default_system() -> (Simulation, BearingSystem, NewmarkStepper) {
     let prepared = prepare(&sim.config).expect("the default case prepares");
     let (system, stepper) = prepared
         .model
-        .start_at_rest(&prepared.state, scheme(&sim.config), NewtonOptions::default())
+        .start_at_rest(&prepared.state, sim.config.scheme, NewtonOptions::default())
         .expect("the stepper starts");
     (sim, system, stepper)
 }

@@ -25,7 +25,10 @@ pub use bearing_model::BearingModel;
 pub use equilibrium::StaticState;
 pub use error::ModelError;
 pub use evolution::{SizeLaw, SizeSample};
-pub use params::{DefectLocation, DefectParams, DefectProfile, ImpactModel, ModelParams, SlipParams, rpm_to_rad_per_s};
+pub use params::{
+    DefectLocation, DefectParams, DefectProfile, ImpactKind, ImpactModel, ModelParams, ProfileKind, SlipParams,
+    rpm_to_rad_per_s,
+};
 pub use speed::{SpeedProfile, SpeedSample, SpeedSchedule};
 pub use system::{BearingSystem, FIRST_BALL, RING_X, RING_Y};
 #[cfg(test)]

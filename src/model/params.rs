@@ -6,7 +6,9 @@
 use super::evolution::SizeLaw;
 use super::speed::SpeedSchedule;
 use crate::bearing::Geometry;
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+use utoipa::ToSchema;
 
 /// Standard gravity (m/s^2).
 pub const STANDARD_GRAVITY_M_PER_S2: f64 = 9.80665;
@@ -42,6 +44,32 @@ pub enum DefectLocation {
     Ball,
 }
 
+// By name, as a request's `fault.profile` gives it; `DefectProfile` is the profile with its parameters.
+/// The defect's depth profile along the raceway (MODEL.md §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = DefectProfile)]
+pub enum ProfileKind {
+    /// Flat floor with raised-cosine entry and exit ramps of `ramp_fraction` of the length.
+    Ramp,
+    /// Flat floor with square edges.
+    Rect,
+    /// The ball centre's pivot path over the edges (depth follows the ball and race curvature).
+    Arc,
+}
+
+// By name, as a request's `fault.impact.model` gives it; `ImpactModel` is the model with its parameters.
+/// The model of the ball meeting the defect's end sidewall (MODEL.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = ImpactModel)]
+pub enum ImpactKind {
+    /// The depth profile alone (default, validated).
+    None,
+    /// Compliant contact of the ball with the defect's two edges, with restitution (experimental).
+    Edge,
+}
+
 /// The depth profile across the defect (MODEL.md §4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum DefectProfile {
@@ -56,6 +84,17 @@ pub enum DefectProfile {
     Arc,
 }
 
+impl DefectProfile {
+    /// Its name.
+    pub fn kind(&self) -> ProfileKind {
+        match self {
+            Self::Ramp { .. } => ProfileKind::Ramp,
+            Self::Rect => ProfileKind::Rect,
+            Self::Arc => ProfileKind::Arc,
+        }
+    }
+}
+
 /// How the ball meets the defect's sidewalls (MODEL.md §5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ImpactModel {
@@ -68,6 +107,16 @@ pub enum ImpactModel {
         /// Edge Hertz constant K_e (N/m^1.5); default half the raceway's.
         stiffness_n_per_m1_5: Option<f64>,
     },
+}
+
+impl ImpactModel {
+    /// Its name.
+    pub fn kind(&self) -> ImpactKind {
+        match self {
+            Self::None => ImpactKind::None,
+            Self::Edge { .. } => ImpactKind::Edge,
+        }
+    }
 }
 
 /// A local defect: where, how deep, how long (possibly growing) and how balls meet it.

@@ -1,9 +1,11 @@
 //! The run configuration: a validated request in SI units with its derived timing, what the model
 //! and the solver are built from (`prepare`) and what a job reports.
 
-use super::request::{Channel, DefectProfile, FaultLocation, ImpactModel};
+use super::request::{Channel, FaultLocation};
 use crate::bearing::{FaultFrequencies, FaultFrequencyRanges, ResolvedBearing};
 use crate::model::SpeedProfile;
+use crate::model::{DefectProfile, ImpactModel};
+use crate::solver::Scheme;
 use serde_json::Value;
 
 /// Operating point in SI units.
@@ -60,17 +62,6 @@ impl SizeConfig {
     }
 }
 
-/// The collision model in SI units.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Impact {
-    /// `none` or `edge`.
-    pub model: ImpactModel,
-    /// Coefficient of restitution (edge only).
-    pub restitution: f64,
-    /// Edge Hertz constant override (N/m^1.5), else half the raceway's.
-    pub edge_stiffness_n_per_m1_5: Option<f64>,
-}
-
 /// A defect in SI units (absent for a healthy bearing).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fault {
@@ -80,14 +71,12 @@ pub struct Fault {
     pub angle_rad: f64,
     /// Depth h_d (m).
     pub depth_m: f64,
-    /// Depth profile.
+    /// Depth profile, with its ramp length for `ramp`.
     pub profile: DefectProfile,
-    /// Ramp length over defect length (`ramp` profile).
-    pub ramp_fraction: f64,
     /// How the length evolves.
     pub size: SizeConfig,
-    /// The collision model.
-    pub impact: Impact,
+    /// The collision model, with its restitution and edge stiffness for `edge`.
+    pub impact: ImpactModel,
 }
 
 /// Model constants in SI units.
@@ -101,28 +90,6 @@ pub struct Dynamics {
     pub contact_damping_s: f64,
     /// m_u e (kg m).
     pub unbalance_kg_m: f64,
-}
-
-/// The integration scheme and its constants.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Integrator {
-    /// Newmark-beta.
-    Newmark {
-        /// beta.
-        beta: f64,
-        /// gamma.
-        gamma: f64,
-    },
-    /// HHT-alpha.
-    Hht {
-        /// alpha in [-1/3, 0].
-        alpha: f64,
-    },
-    /// Generalised-alpha.
-    GeneralizedAlpha {
-        /// Spectral radius at infinite frequency.
-        rho_inf: f64,
-    },
 }
 
 /// What to output.
@@ -170,8 +137,8 @@ pub struct RunConfig {
     pub fault: Option<Fault>,
     /// Model constants.
     pub dynamics: Dynamics,
-    /// Time integration scheme.
-    pub integrator: Integrator,
+    /// The time-integration scheme with its parameters.
+    pub scheme: Scheme,
     /// Requested internal step (s).
     pub time_step_requested_s: f64,
     /// What to output.

@@ -19,7 +19,7 @@ pub use parse::parse_json;
 pub use prepare::Plan;
 pub use presets::Preset;
 pub use request::{
-    Channel, DefectProfile, DynamicsSpec, FaultLocation, FaultSpec, ImpactModel, ImpactSpec, OperatingSpec, OutputSpec,
-    Scheme, SimulationRequest, SizeSpec, SolverSpec,
+    Channel, DynamicsSpec, FaultLocation, FaultSpec, ImpactSpec, OperatingSpec, OutputSpec, SimulationRequest,
+    SizeSpec, SolverSpec,
 };
 pub use run::{Chunk, Flow, Progress, RunSummary, run};

@@ -2,7 +2,7 @@
 //! every bad field at once with its JSON Pointer and the limit it broke. The configuration's types
 //! are in `config`, the limits in `limits`, the step counts in `timing`.
 
-use super::config::{Dynamics, Fault, Impact, Integrator, Operating, Output, RunConfig, SizeConfig};
+use super::config::{Dynamics, Fault, Operating, Output, RunConfig, SizeConfig};
 use super::error::SimError;
 use super::limits::{
     Limits, MAX_SHAFT_RPM, MAX_SPEED_SLOPE_RPM_PER_S, MAX_SPEED_TABLE_POINTS, MAX_SPEED_WANDER_HZ,
@@ -11,12 +11,13 @@ use super::limits::{
 use super::prepare::{Plan, prepare};
 use super::presets::apply_preset;
 use super::request::{
-    Channel, DefectProfile, DynamicsSpec, FaultLocation, FaultSpec, ImpactModel, ImpactSpec, OperatingSpec, OutputSpec,
-    Scheme, SimulationRequest, SizeSpec, SolverSpec, SpeedProfileSpec,
+    Channel, DynamicsSpec, FaultLocation, FaultSpec, ImpactSpec, OperatingSpec, OutputSpec, SimulationRequest,
+    SizeSpec, SolverSpec, SpeedProfileSpec,
 };
 use super::timing::timing_for;
 use crate::bearing::{BearingSpec, ElementKind, FaultFrequencies, FaultFrequencyRanges, GeometrySpec};
-use crate::model::{ModelError, SpeedProfile, rpm_to_rad_per_s};
+use crate::model::{DefectProfile, ImpactKind, ImpactModel, ModelError, ProfileKind, SpeedProfile, rpm_to_rad_per_s};
+use crate::solver::{Scheme, SchemeKind};
 use crate::validation::{FieldError, FieldErrors, Limit, number};
 
 /// A request after normalisation: the filled-in request users see, the run configuration, and
@@ -145,7 +146,7 @@ pub fn normalize(request: &SimulationRequest, limits: &Limits) -> Result<Simulat
     let (dynamics, dynamics_spec) = fill_dynamics(merged.dynamics.clone().unwrap_or_default(), &mut errors);
     filled.dynamics = Some(dynamics_spec);
 
-    let (integrator, dt_requested, solver_spec) = fill_solver(merged.solver.clone().unwrap_or_default(), &mut errors);
+    let (scheme, dt_requested, solver_spec) = fill_solver(merged.solver.clone().unwrap_or_default(), &mut errors);
     filled.solver = Some(solver_spec);
 
     let (output, output_spec) = fill_output(merged.output.clone().unwrap_or_default(), limits, &mut errors);
@@ -168,7 +169,7 @@ pub fn normalize(request: &SimulationRequest, limits: &Limits) -> Result<Simulat
                 operating,
                 fault,
                 dynamics,
-                integrator,
+                scheme,
                 time_step_requested_s: dt_requested,
                 output,
                 seed,
@@ -463,13 +464,13 @@ fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldE
         );
     }
     let impact_spec = spec.impact.unwrap_or_default();
-    let model = impact_spec.model.unwrap_or(ImpactModel::None);
-    if location == FaultLocation::Ball && model == ImpactModel::Edge {
+    let model = impact_spec.model.unwrap_or(ImpactKind::None);
+    if location == FaultLocation::Ball && model == ImpactKind::Edge {
         errors.push("/fault/impact/model", "`edge` applies to race defects only: a ball defect uses the depth profile");
     }
-    let profile = spec.profile.unwrap_or(DefectProfile::Ramp);
+    let profile = spec.profile.unwrap_or(ProfileKind::Ramp);
     let ramp_fraction = match (profile, spec.ramp_fraction) {
-        (DefectProfile::Ramp, given) => {
+        (ProfileKind::Ramp, given) => {
             let r = given.unwrap_or(defaults::RAMP_FRACTION);
             if r.is_finite() && r <= 0.0 {
                 errors.push(
@@ -492,7 +493,7 @@ fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldE
     let (size, size_spec) = fill_size(size_spec, ball_diameter_m, errors);
 
     let (restitution, edge_k) = match model {
-        ImpactModel::Edge => {
+        ImpactKind::Edge => {
             let e = impact_spec.restitution.unwrap_or(defaults::RESTITUTION);
             check_restitution(errors, e);
             if let Some(k) = impact_spec.edge_stiffness_n_per_m1_5 {
@@ -500,7 +501,7 @@ fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldE
             }
             (Some(e), impact_spec.edge_stiffness_n_per_m1_5)
         }
-        ImpactModel::None => {
+        ImpactKind::None => {
             // DESIGN.md's own example gives `restitution` with `none`: a parameter of `edge`,
             // checked and carried (so switching the model keeps it) but without effect here.
             if let Some(e) = impact_spec.restitution {
@@ -517,14 +518,18 @@ fn fill_fault(spec: FaultSpec, ball_diameter_m: Option<f64>, errors: &mut FieldE
         location,
         angle_rad: angle.unwrap_or(0.0).to_radians(),
         depth_m: depth * 1e-3,
-        profile,
-        ramp_fraction: ramp_fraction.unwrap_or(0.0),
+        profile: match profile {
+            ProfileKind::Ramp => DefectProfile::Ramp { ramp_fraction: ramp_fraction.unwrap_or(0.0) },
+            ProfileKind::Rect => DefectProfile::Rect,
+            ProfileKind::Arc => DefectProfile::Arc,
+        },
         size,
-        impact: Impact {
-            model,
-            // Carried in the request with `none`, but the run has no use for it.
-            restitution: if model == ImpactModel::Edge { restitution.unwrap_or(0.0) } else { 0.0 },
-            edge_stiffness_n_per_m1_5: edge_k,
+        impact: match model {
+            // A restitution given with `none` is carried in the request, but the run has no use for it.
+            ImpactKind::None => ImpactModel::None,
+            ImpactKind::Edge => {
+                ImpactModel::Edge { restitution: restitution.unwrap_or(0.0), stiffness_n_per_m1_5: edge_k }
+            }
         },
     };
     let filled = FaultSpec {
@@ -660,18 +665,18 @@ fn fill_dynamics(spec: DynamicsSpec, errors: &mut FieldErrors) -> (Dynamics, Dyn
     )
 }
 
-fn fill_solver(spec: SolverSpec, errors: &mut FieldErrors) -> (Integrator, f64, SolverSpec) {
+fn fill_solver(spec: SolverSpec, errors: &mut FieldErrors) -> (Scheme, f64, SolverSpec) {
     let dt = spec.time_step_s.unwrap_or(defaults::TIME_STEP_S);
     errors.check_range("/solver/time_step_s", dt, 1e-9, 1e-3, "s");
-    let scheme = spec.scheme.unwrap_or(Scheme::Newmark);
-    let mut filled = SolverSpec { time_step_s: Some(dt), scheme: Some(scheme), ..SolverSpec::default() };
+    let kind = spec.scheme.unwrap_or(SchemeKind::Newmark);
+    let mut filled = SolverSpec { time_step_s: Some(dt), scheme: Some(kind), ..SolverSpec::default() };
     let not_for = |errors: &mut FieldErrors, given: Option<f64>, field: &str, owner: &str| {
         if given.is_some() {
             errors.push(format!("/solver/{field}"), format!("applies to scheme `{owner}` only"));
         }
     };
-    let integrator = match scheme {
-        Scheme::Newmark => {
+    let scheme = match kind {
+        SchemeKind::Newmark => {
             let beta = spec.beta.unwrap_or(defaults::BETA);
             let gamma = spec.gamma.unwrap_or(defaults::GAMMA);
             if errors.check_range("/solver/gamma", gamma, 0.5, 1.0, "") {
@@ -697,28 +702,28 @@ fn fill_solver(spec: SolverSpec, errors: &mut FieldErrors) -> (Integrator, f64, 
             not_for(errors, spec.rho_inf, "rho_inf", "generalized_alpha");
             filled.beta = Some(beta);
             filled.gamma = Some(gamma);
-            Integrator::Newmark { beta, gamma }
+            Scheme::NewmarkBeta { beta, gamma }
         }
-        Scheme::Hht => {
+        SchemeKind::Hht => {
             let alpha = spec.alpha.unwrap_or(defaults::HHT_ALPHA);
             errors.check_range("/solver/alpha", alpha, -1.0 / 3.0, 0.0, "");
             not_for(errors, spec.beta, "beta", "newmark");
             not_for(errors, spec.gamma, "gamma", "newmark");
             not_for(errors, spec.rho_inf, "rho_inf", "generalized_alpha");
             filled.alpha = Some(alpha);
-            Integrator::Hht { alpha }
+            Scheme::HhtAlpha { alpha }
         }
-        Scheme::GeneralizedAlpha => {
+        SchemeKind::GeneralizedAlpha => {
             let rho = spec.rho_inf.unwrap_or(defaults::RHO_INF);
             errors.check_range("/solver/rho_inf", rho, 0.0, 1.0, "");
             not_for(errors, spec.beta, "beta", "newmark");
             not_for(errors, spec.gamma, "gamma", "newmark");
             not_for(errors, spec.alpha, "alpha", "hht");
             filled.rho_inf = Some(rho);
-            Integrator::GeneralizedAlpha { rho_inf: rho }
+            Scheme::GeneralizedAlpha { rho_inf: rho }
         }
     };
-    (integrator, dt, filled)
+    (scheme, dt, filled)
 }
 
 fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (Output, OutputSpec) {

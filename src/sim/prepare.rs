@@ -1,15 +1,14 @@
 //! From a validated run configuration to a ready model: the model parameters, the static
 //! equilibrium, and the checks that need them (the step bound, the defect's size limit).
 
-use super::config::{Fault, Integrator, RunConfig, SizeConfig};
+use super::config::{Fault, RunConfig, SizeConfig};
 use super::error::SimError;
-use super::request::{DefectProfile as RequestProfile, FaultLocation, ImpactModel as RequestImpact};
+use super::request::FaultLocation;
 use crate::model::evolution::{StagedLaw, StagedParams};
 use crate::model::{
-    BearingModel, DefectLocation, DefectParams, DefectProfile, ImpactModel, ModelError, ModelParams, SizeLaw,
-    SlipParams, SpeedSchedule, StaticState, rpm_to_rad_per_s,
+    BearingModel, DefectLocation, DefectParams, ImpactKind, ModelError, ModelParams, SizeLaw, SlipParams,
+    SpeedSchedule, StaticState, rpm_to_rad_per_s,
 };
-use crate::solver::Scheme;
 use serde::Serialize;
 use utoipa::ToSchema;
 
@@ -37,7 +36,7 @@ pub struct Plan {
     /// Largest static ball load (N).
     pub static_max_ball_load_n: f64,
     /// The impact model used: `edge` only when asked for on a raceway defect.
-    pub impact_model: RequestImpact,
+    pub impact_model: ImpactKind,
 }
 
 /// The model parameters of a run configuration.
@@ -75,18 +74,6 @@ fn defect_params(fault: &Fault, config: &RunConfig) -> Result<DefectParams, SimE
             }));
         }
     };
-    let profile = match fault.profile {
-        RequestProfile::Ramp => DefectProfile::Ramp { ramp_fraction: fault.ramp_fraction },
-        RequestProfile::Rect => DefectProfile::Rect,
-        RequestProfile::Arc => DefectProfile::Arc,
-    };
-    let impact = match fault.impact.model {
-        RequestImpact::None => ImpactModel::None,
-        RequestImpact::Edge => ImpactModel::Edge {
-            restitution: fault.impact.restitution,
-            stiffness_n_per_m1_5: fault.impact.edge_stiffness_n_per_m1_5,
-        },
-    };
     let output = &config.output;
     let size = match fault.size {
         SizeConfig::Constant { size_m } => SizeLaw::Constant { size_m },
@@ -102,7 +89,7 @@ fn defect_params(fault: &Fault, config: &RunConfig) -> Result<DefectParams, SimE
             SizeLaw::Staged(Box::new(law))
         }
     };
-    Ok(DefectParams { location, depth_m: fault.depth_m, profile, size, impact })
+    Ok(DefectParams { location, depth_m: fault.depth_m, profile: fault.profile, size, impact: fault.impact })
 }
 
 /// The defect length (mm) the run's size law gives at each time of `output_times_s` (s from the
@@ -114,15 +101,6 @@ pub fn fault_size_mm(config: &RunConfig, output_times_s: &[f64]) -> Result<Optio
     let mut law = defect_params(fault, config)?.size;
     let settle_s = config.output.settle_s;
     Ok(Some(output_times_s.iter().map(|&t| law.sample(settle_s + t).size_m * 1e3).collect()))
-}
-
-/// The solver scheme of a run configuration.
-pub fn scheme(config: &RunConfig) -> Scheme {
-    match config.integrator {
-        Integrator::Newmark { beta, gamma } => Scheme::NewmarkBeta { beta, gamma },
-        Integrator::Hht { alpha } => Scheme::HhtAlpha { alpha },
-        Integrator::GeneralizedAlpha { rho_inf } => Scheme::GeneralizedAlpha { rho_inf },
-    }
 }
 
 /// A model at its static equilibrium, with the step checked against the ball mode.
@@ -154,7 +132,7 @@ pub fn prepare(config: &RunConfig) -> Result<Prepared, SimError> {
         envelope_band_hz: [band_low, band_high],
         static_ring_deflection_um: state.ring_deflection_m * 1e6,
         static_max_ball_load_n: state.most_loaded_ball_n(),
-        impact_model: if model.has_edge_contacts() { RequestImpact::Edge } else { RequestImpact::None },
+        impact_model: if model.has_edge_contacts() { ImpactKind::Edge } else { ImpactKind::None },
     };
     Ok(Prepared { model, state, plan })
 }

@@ -5,6 +5,8 @@
 //! which is what the service echoes back, so a user always sees what actually ran.
 
 use crate::bearing::BearingSpec;
+use crate::model::{ImpactKind, ProfileKind};
+use crate::solver::SchemeKind;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -117,28 +119,6 @@ pub enum FaultLocation {
     Ball,
 }
 
-/// The defect's depth profile along the raceway (MODEL.md §4).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum DefectProfile {
-    /// Flat floor with raised-cosine entry and exit ramps of `ramp_fraction` of the length.
-    Ramp,
-    /// Flat floor with square edges.
-    Rect,
-    /// The ball centre's pivot path over the edges (depth follows the ball and race curvature).
-    Arc,
-}
-
-/// The model of the ball meeting the defect's end sidewall (MODEL.md §5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum ImpactModel {
-    /// The depth profile alone (default, validated).
-    None,
-    /// Compliant contact of the ball with the defect's two edges, with restitution (experimental).
-    Edge,
-}
-
 /// A local defect.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -157,10 +137,10 @@ pub struct FaultSpec {
     pub depth_mm: Option<f64>,
     /// `ramp` (default), `rect` or `arc`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub profile: Option<DefectProfile>,
+    pub profile: Option<ProfileKind>,
     /// Length of each ramp as a fraction of the defect length, in (0, 0.5]; default 0.1 (`ramp` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0, maximum = 0.5)]
+    #[schema(exclusive_minimum = 0.0, maximum = 0.5)]
     pub ramp_fraction: Option<f64>,
     /// How the defect length evolves; default constant 0.3 mm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -214,11 +194,11 @@ pub enum SizeSpec {
 pub struct ImpactSpec {
     /// `none` (default) or `edge` (experimental).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub model: Option<ImpactModel>,
+    pub model: Option<ImpactKind>,
     /// Coefficient of restitution e in (0, 1] (the paper's R); default 0.6 with `edge`. A parameter
     /// of `edge`: with `none` it is checked, kept in the normalized request, and has no effect.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0, maximum = 1.0)]
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
     pub restitution: Option<f64>,
     /// Hertz constant of each edge contact (N/m^1.5); default half the raceway's (`edge` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -248,18 +228,6 @@ pub struct DynamicsSpec {
     pub unbalance_kg_m: Option<f64>,
 }
 
-/// The time-integration scheme (MODEL.md §6).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Scheme {
-    /// Newmark-beta with `beta`, `gamma` (default: average acceleration, 1/4 and 1/2).
-    Newmark,
-    /// Hilber-Hughes-Taylor alpha with `alpha` in [-1/3, 0].
-    Hht,
-    /// Generalised-alpha (Chung & Hulbert) with spectral radius `rho_inf` in [0, 1].
-    GeneralizedAlpha,
-}
-
 /// Time integration settings.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -271,7 +239,7 @@ pub struct SolverSpec {
     pub time_step_s: Option<f64>,
     /// `newmark` (default), `hht` or `generalized_alpha`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub scheme: Option<Scheme>,
+    pub scheme: Option<SchemeKind>,
     /// Newmark beta; default 0.25 (`newmark` only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 0.5)]

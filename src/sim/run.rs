@@ -8,7 +8,7 @@
 
 use super::error::SimError;
 use super::normalize::Simulation;
-use super::prepare::{Prepared, prepare, scheme};
+use super::prepare::{Prepared, prepare};
 use super::request::Channel;
 use crate::model::random::{Rng, streams};
 use crate::model::{RING_X, RING_Y, SpeedSchedule, rpm_to_rad_per_s};
@@ -155,7 +155,7 @@ pub fn run(
 ) -> Result<RunSummary, SimError> {
     let config = &simulation.config;
     let Prepared { model, state, .. } = prepare(config)?;
-    let (mut system, mut stepper) = model.start_at_rest(&state, scheme(config), NewtonOptions::default())?;
+    let (mut system, mut stepper) = model.start_at_rest(&state, config.scheme, NewtonOptions::default())?;
     let timing = config.timing;
     let n = timing.steps_per_sample as usize;
     let dt = timing.dt_s;

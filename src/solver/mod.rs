@@ -13,5 +13,5 @@ pub use cpu::x86_64_v3_available;
 pub use decimate::{AntiAliasSpec, Decimator, StageSummary, choose_steps_per_sample, steps_per_sample};
 pub use error::SolverError;
 pub use newmark::{NewmarkStepper, NewtonOptions, StepReport};
-pub use scheme::{Scheme, SchemeCoefficients};
+pub use scheme::{Scheme, SchemeCoefficients, SchemeKind};
 pub use system::{NewtonWeights, SecondOrderSystem, SystemError};

@@ -12,6 +12,22 @@
 //! trapezoidal" reading), which keeps the system contract a single-state evaluation.
 
 use super::error::SolverError;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+// By name, as a request's `solver.scheme` gives it; `Scheme` is the scheme with its parameters.
+/// The time-integration scheme (MODEL.md §6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+#[schema(as = Scheme)]
+pub enum SchemeKind {
+    /// Newmark-beta with `beta`, `gamma` (default: average acceleration, 1/4 and 1/2).
+    Newmark,
+    /// Hilber-Hughes-Taylor alpha with `alpha` in [-1/3, 0].
+    Hht,
+    /// Generalised-alpha (Chung & Hulbert) with spectral radius `rho_inf` in [0, 1].
+    GeneralizedAlpha,
+}
 
 /// Which member of the family, with its parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,6 +49,17 @@ pub enum Scheme {
         /// rho_inf in [0, 1]; 1 is average acceleration, 0 annihilates the highest modes in one step.
         rho_inf: f64,
     },
+}
+
+impl Scheme {
+    /// Its name.
+    pub fn kind(&self) -> SchemeKind {
+        match self {
+            Self::NewmarkBeta { .. } => SchemeKind::Newmark,
+            Self::HhtAlpha { .. } => SchemeKind::Hht,
+            Self::GeneralizedAlpha { .. } => SchemeKind::GeneralizedAlpha,
+        }
+    }
 }
 
 impl Default for Scheme {
