@@ -10,7 +10,7 @@ use super::indicators::{Indicators, indicators};
 use super::iso20816::{MachineGroup, Support};
 use super::kurtogram::{KurtogramChoice, KurtogramOptions, MAX_KURTOGRAM_LEVEL, kurtogram_from_bins};
 use super::lines::{Line, strongest_lines};
-use super::markers::{Family, Marker, MarkerSettings, marker_specs, measure_markers};
+use super::markers::{Family, Marker, MarkerSettings, MarkerSpec, marker_specs, measure_markers};
 use super::notes::Note;
 use super::order::{AngleCurve, SPEED_CURVE_POINTS};
 use super::planner::SpectrumPlanner;
@@ -24,6 +24,7 @@ use super::spectrum::{
 use super::speed::{MAX_SPEED_DEVIATION, ShaftSpeed, refine_shaft_speed};
 use super::window::Window;
 use crate::bearing::{FaultFrequencies, FaultFrequencyRanges, Geometry};
+use realfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
 /// Fewest samples an analysis accepts.
@@ -332,7 +333,6 @@ fn kurtogram_min_bandwidth_hz(f: &FaultFrequencies, options: &AnalysisOptions) -
     2.0 * f.bpfo_hz.max(f.bpfi_hz).max(f.two_bsf_hz) + s * f.shaft_hz
 }
 
-/// Antoni's rule of thumb for the depth of the kurtogram: log2(N) - 7 levels.
 /// Refuses an analysis where no fault family's fundamental (outer race, inner race, ball) could
 /// be measured: a verdict `none` there would read as "healthy" when nothing was looked at.
 fn check_fault_lines_measured(
@@ -372,6 +372,7 @@ fn check_fault_lines_measured(
     })
 }
 
+/// Antoni's rule of thumb for the depth of the kurtogram: log2(N) - 7 levels.
 fn default_kurtogram_level(samples: usize) -> u32 {
     let log2 = usize::BITS - 1 - samples.leading_zeros();
     log2.saturating_sub(7).min(MAX_KURTOGRAM_LEVEL)
@@ -406,7 +407,209 @@ fn truncated(spectrum: &Spectrum, max_hz: f64) -> Spectrum {
     Spectrum { resolution_hz: spectrum.resolution_hz, amplitudes: spectrum.amplitudes[..keep].to_vec() }
 }
 
-/// Analyses an acceleration signal (m/s^2) of a bearing at a nominal shaft speed.
+/// What the options allow of a signal of `n` samples at `sample_rate_hz`, checked up front: the
+/// spectrum's resolution and Nyquist frequency, Welch averaging, and a band the caller gave.
+struct HzFrame {
+    n: usize,
+    resolution_hz: f64,
+    nyquist_hz: f64,
+    welch: Option<Welch>,
+    explicit_band: Option<Band>,
+}
+
+impl HzFrame {
+    fn check(options: &AnalysisOptions, n: usize, sample_rate_hz: f64) -> Result<Self, SignalError> {
+        let resolution_hz = sample_rate_hz / n as f64;
+        let nyquist_hz = 0.5 * sample_rate_hz;
+        if let Some(max_hz) = options.max_hz {
+            if max_hz > nyquist_hz * (1.0 + 1e-12) {
+                return Err(SignalError::MaxHzAboveNyquist { max_hz, nyquist_hz });
+            }
+            if max_hz < resolution_hz {
+                return Err(SignalError::MaxHzBelowResolution { max_hz, resolution_hz });
+            }
+        }
+        let welch = options.welch();
+        if let Some(w) = welch
+            && w.segment > n
+        {
+            return Err(SignalError::WelchSegmentTooLong { segment: w.segment, samples: n });
+        }
+        let explicit_band = explicit_band(options, sample_rate_hz, n)?;
+        Ok(Self { n, resolution_hz, nyquist_hz, welch, explicit_band })
+    }
+}
+
+/// The band the caller gave (both edges), checked against the signal.
+fn explicit_band(options: &AnalysisOptions, sample_rate_hz: f64, n: usize) -> Result<Option<Band>, SignalError> {
+    match (options.band_low_hz, options.band_high_hz) {
+        (Some(lo), Some(hi)) => {
+            let band = Band::new(lo, hi);
+            band.validate(sample_rate_hz, n)?;
+            Ok(Some(band))
+        }
+        _ => Ok(None),
+    }
+}
+
+/// How markers are searched, from the options' tolerance.
+fn marker_settings(options: &AnalysisOptions) -> MarkerSettings {
+    MarkerSettings {
+        tolerance_fraction: options.tolerance_percent / 100.0,
+        collision_fraction: options.tolerance_percent / 200.0,
+        ..Default::default()
+    }
+}
+
+/// The envelope band: the caller's, or the kurtogram's choice on the signal's `bins`, with the
+/// narrowest band room for the `fastest` fault frequencies.
+fn choose_band(
+    bins: &[Complex64],
+    n: usize,
+    sample_rate_hz: f64,
+    explicit: Option<Band>,
+    fastest: &FaultFrequencies,
+    options: &AnalysisOptions,
+    planner: &mut SpectrumPlanner,
+) -> Result<(Band, BandSource, Option<KurtogramChoice>), SignalError> {
+    if let Some(band) = explicit {
+        return Ok((band, BandSource::Explicit, None));
+    }
+    let kurtogram = kurtogram_from_bins(
+        bins,
+        n,
+        sample_rate_hz,
+        &KurtogramOptions {
+            max_level: options.kurtogram_max_level.unwrap_or_else(|| default_kurtogram_level(n)),
+            min_bandwidth_hz: kurtogram_min_bandwidth_hz(fastest, options),
+        },
+        planner,
+    )?;
+    Ok((kurtogram.best.band, BandSource::Kurtogram, Some(kurtogram.best)))
+}
+
+/// The highest frequencies of an analysis in Hz: what the diagnosis reads, what the returned
+/// spectrum shows, and how far the envelope is computed to serve both.
+struct Reach {
+    diagnosis_max_hz: f64,
+    display_max_hz: f64,
+    envelope_max_hz: f64,
+}
+
+impl Reach {
+    fn of(
+        nominal: &FaultFrequencies,
+        band: Band,
+        frame: &HzFrame,
+        options: &AnalysisOptions,
+        settings: &MarkerSettings,
+    ) -> Self {
+        // Markers may move by the speed search; reach that far (within the band's envelope content).
+        let margin = if options.refine_speed { 1.0 + MAX_SPEED_DEVIATION } else { 1.0 };
+        let diagnosis_max_hz = (marker_reach_hz(nominal, options, settings) * margin)
+            .min(band.width_hz())
+            .min(frame.nyquist_hz)
+            .max(frame.resolution_hz);
+        let display_max_hz = match options.kind {
+            SpectrumKind::Envelope => options.max_hz.unwrap_or(diagnosis_max_hz),
+            _ => options.max_hz.unwrap_or(frame.nyquist_hz),
+        };
+        let envelope_max_hz = match options.kind {
+            SpectrumKind::Envelope => diagnosis_max_hz.max(display_max_hz),
+            _ => diagnosis_max_hz,
+        };
+        Self { diagnosis_max_hz, display_max_hz, envelope_max_hz }
+    }
+}
+
+/// The amplitude spectrum, when it is returned (`fft`) or the speed search reads it.
+fn amplitude_spectrum_if_needed(
+    samples_m_s2: &[f64],
+    sample_rate_hz: f64,
+    frame: &HzFrame,
+    reach: &Reach,
+    options: &AnalysisOptions,
+    planner: &mut SpectrumPlanner,
+) -> Result<Option<Spectrum>, SignalError> {
+    if options.kind != SpectrumKind::Fft && !options.refine_speed {
+        return Ok(None);
+    }
+    let returned = options.kind == SpectrumKind::Fft;
+    let spectrum_options = SpectrumOptions {
+        window: options.window,
+        max_hz: Some(if returned { reach.display_max_hz } else { frame.nyquist_hz }),
+        welch: if returned { frame.welch } else { None },
+    };
+    Ok(Some(amplitude_spectrum(samples_m_s2, sample_rate_hz, &spectrum_options, planner)?))
+}
+
+/// The shaft speed the markers are placed at: searched near the nominal one in the spectra, or the nominal.
+fn shaft_speed_used(
+    envelope: &Spectrum,
+    amplitude: Option<&Spectrum>,
+    shaft_speed_rpm: f64,
+    options: &AnalysisOptions,
+) -> ShaftSpeed {
+    if !options.refine_speed {
+        return ShaftSpeed::nominal(shaft_speed_rpm, "nominal speed (refine_speed is off)");
+    }
+    let mut spectra: Vec<(&str, &Spectrum)> = vec![("envelope spectrum", envelope)];
+    if let Some(s) = amplitude {
+        spectra.push(("amplitude spectrum", s));
+    }
+    refine_shaft_speed(&spectra, shaft_speed_rpm, options.min_prominence)
+}
+
+/// The notes on markers the diagnosis could not measure: too near DC, or beyond its reach.
+fn unmeasured_marker_notes(markers: &[Marker], resolution_hz: f64, reach_hz: f64, band: Band) -> Vec<Note> {
+    let too_near_dc = |m: &&Marker| m.prominence.is_none() && m.search_hz.low_hz <= 0.5 * resolution_hz;
+    let below = markers.iter().filter(too_near_dc).count();
+    let unmeasured = markers.iter().filter(|m| m.prominence.is_none()).count();
+    let mut notes = Vec::new();
+    if below > 0 {
+        notes.push(Note::MarkersNearDc { count: below, resolution_hz });
+    }
+    if unmeasured > below {
+        notes.push(Note::MarkersBeyond { count: unmeasured - below, max_hz: reach_hz, band_width_hz: band.width_hz() });
+    }
+    notes
+}
+
+/// The verdict read on the diagnosis view of an envelope spectrum.
+fn diagnose_envelope(
+    view: &Spectrum,
+    markers: &[Marker],
+    mean_squared_envelope: f64,
+    options: &AnalysisOptions,
+) -> Diagnosis {
+    let settings = DiagnosisSettings {
+        min_prominence: options.min_prominence,
+        min_modulation: options.min_modulation,
+        ..Default::default()
+    };
+    diagnose(view, markers, mean_squared_envelope, &settings)
+}
+
+/// The envelope spectrum as returned, up to `max`, with its markers (those of the diagnosis when
+/// the view is the same).
+fn returned_envelope(
+    envelope: &Spectrum,
+    diagnosis_view: &Spectrum,
+    diagnosis_markers: Vec<Marker>,
+    max: f64,
+    specs: &[MarkerSpec],
+    settings: &MarkerSettings,
+) -> (Spectrum, Vec<Marker>) {
+    let view = truncated(envelope, max);
+    let markers =
+        if view.len() == diagnosis_view.len() { diagnosis_markers } else { measure_markers(&view, specs, settings) };
+    (view, markers)
+}
+
+/// Analyses an acceleration signal (m/s^2) of a bearing at a nominal shaft speed, in stages:
+/// check the options; indicators; one forward transform for the band choice (caller's or
+/// kurtogram) and the squared-envelope spectrum; the amplitude spectrum when needed; the shaft
+/// speed; markers and diagnosis on the envelope; the spectrum asked for, its markers and lines.
 pub fn analyze(
     samples_m_s2: &[f64],
     sample_rate_hz: f64,
@@ -424,36 +627,9 @@ pub fn analyze(
     }
     bearing.validate()?;
     options.validate()?;
-    let n = samples_m_s2.len();
-    let resolution_hz = sample_rate_hz / n as f64;
-    let nyquist_hz = 0.5 * sample_rate_hz;
-    if let Some(max_hz) = options.max_hz {
-        if max_hz > nyquist_hz * (1.0 + 1e-12) {
-            return Err(SignalError::MaxHzAboveNyquist { max_hz, nyquist_hz });
-        }
-        if max_hz < resolution_hz {
-            return Err(SignalError::MaxHzBelowResolution { max_hz, resolution_hz });
-        }
-    }
-    let welch = options.welch();
-    if let Some(w) = welch
-        && w.segment > n
-    {
-        return Err(SignalError::WelchSegmentTooLong { segment: w.segment, samples: n });
-    }
-    let explicit_band = match (options.band_low_hz, options.band_high_hz) {
-        (Some(lo), Some(hi)) => {
-            let band = Band::new(lo, hi);
-            band.validate(sample_rate_hz, n)?;
-            Some(band)
-        }
-        _ => None,
-    };
-    let settings = MarkerSettings {
-        tolerance_fraction: options.tolerance_percent / 100.0,
-        collision_fraction: options.tolerance_percent / 200.0,
-        ..Default::default()
-    };
+    let frame = HzFrame::check(options, samples_m_s2.len(), sample_rate_hz)?;
+    let n = frame.n;
+    let settings = marker_settings(options);
     let mut notes = Vec::new();
 
     let indicators = indicators(samples_m_s2, sample_rate_hz, options.machine_group, options.support, planner)?;
@@ -464,44 +640,24 @@ pub fn analyze(
     // One forward transform serves the kurtogram and the envelope.
     let bins = planner.real_forward(samples_m_s2, None);
     let nominal = FaultFrequencies::at_rpm(bearing, shaft_speed_rpm);
-    let (band, source, kurtogram) = match explicit_band {
-        Some(band) => (band, BandSource::Explicit, None),
-        None => {
-            let k = kurtogram_from_bins(
-                &bins,
-                n,
-                sample_rate_hz,
-                &KurtogramOptions {
-                    max_level: options.kurtogram_max_level.unwrap_or_else(|| default_kurtogram_level(n)),
-                    min_bandwidth_hz: kurtogram_min_bandwidth_hz(&nominal, options),
-                },
-                planner,
-            );
-            match k {
-                Ok(k) => (k.best.band, BandSource::Kurtogram, Some(k.best)),
-                Err(e) => {
-                    planner.recycle_complex(bins);
-                    return Err(e);
-                }
+    let (band, source, kurtogram) =
+        match choose_band(&bins, n, sample_rate_hz, frame.explicit_band, &nominal, options, planner) {
+            Ok(chosen) => chosen,
+            Err(e) => {
+                planner.recycle_complex(bins);
+                return Err(e);
             }
-        }
-    };
-    // Markers may move by the speed search; reach that far (within the band's envelope content).
-    let margin = if options.refine_speed { 1.0 + MAX_SPEED_DEVIATION } else { 1.0 };
-    let diagnosis_max_hz = (marker_reach_hz(&nominal, options, &settings) * margin)
-        .min(band.width_hz())
-        .min(nyquist_hz)
-        .max(resolution_hz);
-    let display_max_hz = match options.kind {
-        SpectrumKind::Envelope => options.max_hz.unwrap_or(diagnosis_max_hz),
-        _ => options.max_hz.unwrap_or(nyquist_hz),
-    };
-    let envelope_max_hz = match options.kind {
-        SpectrumKind::Envelope => diagnosis_max_hz.max(display_max_hz),
-        _ => diagnosis_max_hz,
-    };
-    let envelope =
-        envelope_spectrum_from_bins(&bins, n, sample_rate_hz, band, options.window, Some(envelope_max_hz), planner);
+        };
+    let reach = Reach::of(&nominal, band, &frame, options, &settings);
+    let envelope = envelope_spectrum_from_bins(
+        &bins,
+        n,
+        sample_rate_hz,
+        band,
+        options.window,
+        Some(reach.envelope_max_hz),
+        planner,
+    );
     planner.recycle_complex(bins);
     let envelope = envelope?;
     let band_choice = BandChoice {
@@ -513,89 +669,53 @@ pub fn analyze(
     };
     notes.push(band_note(band, kurtogram.as_ref()));
 
-    let fft_spectrum = if options.kind == SpectrumKind::Fft || options.refine_speed {
-        let max_hz = if options.kind == SpectrumKind::Fft { display_max_hz } else { nyquist_hz };
-        let spectrum_options = SpectrumOptions {
-            window: options.window,
-            max_hz: Some(max_hz),
-            welch: if options.kind == SpectrumKind::Fft { welch } else { None },
-        };
-        Some(amplitude_spectrum(samples_m_s2, sample_rate_hz, &spectrum_options, planner)?)
-    } else {
-        None
-    };
-
-    let shaft_speed = if options.refine_speed {
-        let mut spectra: Vec<(&str, &Spectrum)> = vec![("envelope spectrum", &envelope.spectrum)];
-        if let Some(s) = &fft_spectrum {
-            spectra.push(("amplitude spectrum", s));
-        }
-        refine_shaft_speed(&spectra, shaft_speed_rpm, options.min_prominence)
-    } else {
-        ShaftSpeed::nominal(shaft_speed_rpm, "nominal speed (refine_speed is off)")
-    };
+    let amplitude = amplitude_spectrum_if_needed(samples_m_s2, sample_rate_hz, &frame, &reach, options, planner)?;
+    let shaft_speed = shaft_speed_used(&envelope.spectrum, amplitude.as_ref(), shaft_speed_rpm, options);
     notes.push(Note::ShaftSpeed(shaft_speed.note.clone()));
     let frequencies = FaultFrequencies::at_rpm(bearing, shaft_speed.used_rpm);
     let specs = marker_specs(&frequencies, options.harmonics, options.sidebands);
 
-    let diagnosis_view = truncated(&envelope.spectrum, diagnosis_max_hz);
+    let diagnosis_view = truncated(&envelope.spectrum, reach.diagnosis_max_hz);
     let envelope_markers = measure_markers(&diagnosis_view, &specs, &settings);
-    let too_near_dc = |m: &&Marker| m.prominence.is_none() && m.search_hz.low_hz <= 0.5 * resolution_hz;
-    let below = envelope_markers.iter().filter(too_near_dc).count();
-    let unmeasured = envelope_markers.iter().filter(|m| m.prominence.is_none()).count();
-    if below > 0 {
-        notes.push(Note::MarkersNearDc { count: below, resolution_hz });
-    }
-    if unmeasured > below {
-        notes.push(Note::MarkersBeyond {
-            count: unmeasured - below,
-            max_hz: diagnosis_view.max_hz(),
-            band_width_hz: band.width_hz(),
-        });
-    }
+    notes.extend(unmeasured_marker_notes(&envelope_markers, frame.resolution_hz, diagnosis_view.max_hz(), band));
     check_fault_lines_measured(
         &envelope_markers,
         &settings,
         n as f64 / sample_rate_hz,
         diagnosis_view.max_hz(),
         band,
-        nyquist_hz,
+        frame.nyquist_hz,
     )?;
-    let diagnosis = diagnose(
-        &diagnosis_view,
-        &envelope_markers,
-        envelope.mean_squared_envelope,
-        &DiagnosisSettings {
-            min_prominence: options.min_prominence,
-            min_modulation: options.min_modulation,
-            ..Default::default()
-        },
-    );
+    let diagnosis = diagnose_envelope(&diagnosis_view, &envelope_markers, envelope.mean_squared_envelope, options);
 
     let (returned, markers, document) = match options.kind {
         SpectrumKind::Envelope => {
-            let view = truncated(&envelope.spectrum, display_max_hz);
-            let markers = if view.len() == diagnosis_view.len() {
-                envelope_markers
-            } else {
-                measure_markers(&view, &specs, &settings)
-            };
+            let (view, markers) = returned_envelope(
+                &envelope.spectrum,
+                &diagnosis_view,
+                envelope_markers,
+                reach.display_max_hz,
+                &specs,
+                &settings,
+            );
             let doc = to_document(&view, SpectrumKind::Envelope, options.window, Some(band_choice.clone()), None);
+            notes.push(Note::EnvelopeUnits);
             (view, markers, doc)
         }
         _ => {
-            let full = fft_spectrum.unwrap_or_else(|| Spectrum { resolution_hz, amplitudes: Vec::new() });
-            let view = truncated(&full, display_max_hz);
+            let full =
+                amplitude.unwrap_or_else(|| Spectrum { resolution_hz: frame.resolution_hz, amplitudes: Vec::new() });
+            let view = truncated(&full, reach.display_max_hz);
             let markers = measure_markers(&view, &specs, &settings);
-            let applied =
-                welch.map(|w| WelchApplied { segment: w.segment, overlap: w.overlap, segments: welch_segments(n, &w) });
+            let applied = frame.welch.map(|w| WelchApplied {
+                segment: w.segment,
+                overlap: w.overlap,
+                segments: welch_segments(n, &w),
+            });
             let doc = to_document(&view, SpectrumKind::Fft, options.window, None, applied);
             (view, markers, doc)
         }
     };
-    if options.kind == SpectrumKind::Envelope {
-        notes.push(Note::EnvelopeUnits);
-    }
     let line_floor_hz = (3.0 * returned.resolution_hz).max(0.5 * frequencies.ftf_hz);
     let strongest_lines = strongest_lines(&returned, options.lines, line_floor_hz, returned.max_hz(), &markers);
 
@@ -662,46 +782,21 @@ pub fn analyze_orders(
     let n = samples_m_s2.len();
     let duration_s = n as f64 / sample_rate_hz;
     let nyquist_hz = 0.5 * sample_rate_hz;
-    let explicit_band = match (options.band_low_hz, options.band_high_hz) {
-        (Some(lo), Some(hi)) => {
-            let band = Band::new(lo, hi);
-            band.validate(sample_rate_hz, n)?;
-            Some(band)
-        }
-        _ => None,
-    };
-    let settings = MarkerSettings {
-        tolerance_fraction: options.tolerance_percent / 100.0,
-        collision_fraction: options.tolerance_percent / 200.0,
-        ..Default::default()
-    };
+    let explicit_band = explicit_band(options, sample_rate_hz, n)?;
+    let settings = marker_settings(options);
     let mut notes = vec![Note::OrderTracked { min_rpm, max_rpm, mean_rpm }];
     let indicators = indicators(samples_m_s2, sample_rate_hz, options.machine_group, options.support, planner)?;
 
     let bins = planner.real_forward(samples_m_s2, None);
     let fastest = FaultFrequencies::at_rpm(bearing, max_rpm);
-    let (band, source, kurtogram) = match explicit_band {
-        Some(band) => (band, BandSource::Explicit, None),
-        None => {
-            let k = kurtogram_from_bins(
-                &bins,
-                n,
-                sample_rate_hz,
-                &KurtogramOptions {
-                    max_level: options.kurtogram_max_level.unwrap_or_else(|| default_kurtogram_level(n)),
-                    min_bandwidth_hz: kurtogram_min_bandwidth_hz(&fastest, options),
-                },
-                planner,
-            );
-            match k {
-                Ok(k) => (k.best.band, BandSource::Kurtogram, Some(k.best)),
-                Err(e) => {
-                    planner.recycle_complex(bins);
-                    return Err(e);
-                }
+    let (band, source, kurtogram) =
+        match choose_band(&bins, n, sample_rate_hz, explicit_band, &fastest, options, planner) {
+            Ok(chosen) => chosen,
+            Err(e) => {
+                planner.recycle_complex(bins);
+                return Err(e);
             }
-        }
-    };
+        };
     // In orders, f_r = 1: the frequencies at 60 rpm are the orders.
     let orders = FaultFrequencies::at_rpm(bearing, 60.0);
     let specs = marker_specs(&orders, options.harmonics, options.sidebands);
@@ -753,24 +848,11 @@ pub fn analyze_orders(
         Band::new(0.0, band_orders),
         0.5 * tracked.samples_per_rev,
     )?;
-    let diagnosis = diagnose(
-        &diagnosis_view,
-        &envelope_markers,
-        mean_squared_envelope,
-        &DiagnosisSettings {
-            min_prominence: options.min_prominence,
-            min_modulation: options.min_modulation,
-            ..Default::default()
-        },
-    );
+    let diagnosis = diagnose_envelope(&diagnosis_view, &envelope_markers, mean_squared_envelope, options);
     let (returned, markers, document) = match kind {
         SpectrumKind::OrderEnvelope => {
-            let view = truncated(&envelope, display_max_order);
-            let markers = if view.len() == diagnosis_view.len() {
-                envelope_markers
-            } else {
-                measure_markers(&view, &specs, &settings)
-            };
+            let (view, markers) =
+                returned_envelope(&envelope, &diagnosis_view, envelope_markers, display_max_order, &specs, &settings);
             let doc = to_document(&view, kind, options.window, Some(band_choice.clone()), None);
             (view, markers, doc)
         }
