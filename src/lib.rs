@@ -13,6 +13,8 @@ pub mod http;
 pub mod jobs;
 pub mod model;
 pub mod plot;
+pub mod problem;
+pub mod series;
 pub mod signal;
 pub mod sim;
 pub mod solver;

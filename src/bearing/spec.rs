@@ -14,32 +14,44 @@ pub struct GeometrySpec {
     /// `ball` (default) or `roller`; roller bearings get frequencies but no simulation.
     #[serde(default = "default_kind")]
     pub kind: ElementKind,
-    /// Number of rolling elements Z.
+    // The bounds below are the fixed ones of `Geometry::problems` and `GeometrySpec::to_geometry`
+    // (tests/integration/http_openapi.rs holds the two to each other).
+    /// Number of rolling elements Z (they must also fit on the pitch circle).
+    #[schema(minimum = 3, maximum = 100)]
     pub balls: u32,
-    /// Rolling element diameter D (mm).
+    /// Rolling element diameter D (mm), below the pitch diameter.
+    #[schema(exclusive_minimum = 0.0, maximum = 200.0)]
     pub ball_diameter_mm: f64,
     /// Pitch diameter d_m (mm).
+    #[schema(exclusive_minimum = 0.0, maximum = 2000.0)]
     pub pitch_diameter_mm: f64,
     /// Contact angle (deg), in [0, 45); default 0.
     #[serde(default)]
+    #[schema(minimum = 0.0, exclusive_maximum = 45.0)]
     pub contact_angle_deg: f64,
     /// Inner groove radius / D; default 0.52.
     #[serde(default = "default_conformity")]
+    #[schema(exclusive_minimum = 0.5, maximum = 0.6)]
     pub inner_groove_conformity: f64,
     /// Outer groove radius / D; default 0.52.
     #[serde(default = "default_conformity")]
+    #[schema(exclusive_minimum = 0.5, maximum = 0.6)]
     pub outer_groove_conformity: f64,
-    /// Total radial clearance (um); default 1.
+    /// Total radial clearance (um), at most 5 % of D; default 1.
     #[serde(default = "default_clearance_um")]
+    #[schema(minimum = 0.0)]
     pub clearance_um: f64,
     /// Ball mass override (kg); default: steel ball of diameter D.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
     pub ball_mass_kg: Option<f64>,
     /// Ball-to-inner-race Hertz constant override (N/m^1.5); default from Harris.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1e6, maximum = 1e14)]
     pub inner_stiffness_n_per_m1_5: Option<f64>,
     /// Ball-to-outer-race Hertz constant override (N/m^1.5); default from Harris.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1e6, maximum = 1e14)]
     pub outer_stiffness_n_per_m1_5: Option<f64>,
 }
 

@@ -4,10 +4,10 @@
 mod json_document;
 
 use super::progress::ProgressBar;
-use crate::http::Problem;
-use crate::http::series::{CsvEncoder, Encoder, NdjsonEncoder, Selection, StreamEnd};
 use crate::jobs::RunError;
 use crate::jobs::simulation::run_error;
+use crate::problem::Problem;
+use crate::series::{CsvEncoder, Encoder, NdjsonEncoder, Selection, StreamEnd};
 use crate::sim::{self, Chunk, Flow, RunSummary, SimError, Simulation, SimulationRequest};
 use crate::validation::{FieldError, number};
 use json_document::JsonDocument;

@@ -127,7 +127,7 @@ pub fn document_security(doc: &mut utoipa::openapi::OpenApi) {
         ResponseBuilder::new()
             .description(description)
             .content(
-                super::problem::PROBLEM_JSON,
+                crate::problem::PROBLEM_JSON,
                 ContentBuilder::new().schema(Some(Ref::from_schema_name("Problem"))).build(),
             )
             .build()

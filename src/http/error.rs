@@ -1,8 +1,8 @@
 //! The HTTP layer's one error enum; each variant is one problem type, mapped in one `IntoResponse`.
 
-use super::problem::{PROBLEM_JSON, Problem};
 use crate::auth::KeyRejection;
 use crate::jobs::SubmitError;
+use crate::problem::{PROBLEM_JSON, Problem};
 use crate::signal::SignalError;
 use crate::store::{JobId, JobStatus, Role, StoreError};
 use crate::validation::{FieldError, Limit, limit_of};

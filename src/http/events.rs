@@ -7,7 +7,7 @@
 //! `progress` also carries the job's `attempt`: a job rescued mid-stream starts again from its first chunk
 //! (the same chunks), and the stream goes on with the chunk after the last one it sent once it exists.
 
-use super::problem::Problem;
+use crate::problem::Problem;
 use crate::store::{ChunkRead, JobId, JobStatus, SeriesEnd, Store, StoreError};
 use axum::response::sse::Event;
 use serde::Serialize;
@@ -177,7 +177,6 @@ fn error_event(problem: &Problem, id: u64) -> Event {
 /// of `event`, `id` and `data` (the way OpenAPI 3.1 tools read `text/event-stream`), whose `data` is a
 /// JSON document of the event's own schema (`contentMediaType` + `contentSchema`).
 pub fn document_stream(doc: &mut utoipa::openapi::OpenApi) {
-    use utoipa::openapi::{RefOr, Schema};
     let frame = |name: &str, data: &str, what: &str| {
         serde_json::json!({
             "type": "object",
@@ -200,18 +199,5 @@ pub fn document_stream(doc: &mut utoipa::openapi::OpenApi) {
         frame("done", "DoneEvent", "The job succeeded or was cancelled; id = chunks + 1; the stream ends"),
         frame("error", "ErrorEvent", "The job failed or vanished; id = chunks + 1; the stream ends"),
     ]});
-    let Ok(schema) = serde_json::from_value::<RefOr<Schema>>(stream) else { return };
-    let content = doc
-        .paths
-        .paths
-        .get_mut("/v1/simulations/{id}/events")
-        .and_then(|item| item.get.as_mut())
-        .and_then(|operation| operation.responses.responses.get_mut("200"))
-        .and_then(|response| match response {
-            RefOr::T(response) => response.content.get_mut("text/event-stream"),
-            RefOr::Ref(_) => None,
-        });
-    if let Some(RefOr::T(content)) = content {
-        content.schema = Some(schema);
-    }
+    super::set_get_response_schema(doc, "/v1/simulations/{id}/events", "text/event-stream", stream);
 }

@@ -2,8 +2,8 @@
 //! every response is counted by route template and status.
 
 use super::error::{ApiError, problem_value_response};
-use super::problem::{PROBLEM_JSON, Problem};
 use super::state::AppState;
+use crate::problem::{PROBLEM_JSON, Problem};
 use axum::body::{Body, to_bytes};
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::{StatusCode, header};

@@ -7,16 +7,15 @@ pub mod events;
 pub mod extract;
 pub mod metrics;
 pub mod middleware;
-pub mod problem;
 pub mod routes;
-pub mod series;
+pub mod series_body;
 pub mod serve;
 pub mod spectrum_params;
 pub mod state;
 pub mod views;
 
+pub use crate::problem::Problem;
 pub use error::ApiError;
-pub use problem::Problem;
 pub use serve::{ServeError, serve};
 pub use state::AppState;
 
@@ -56,11 +55,13 @@ use utoipa_axum::routes;
         (name = "operations", description = "Health, readiness, metrics, this document"),
         (name = "keys", description = "API keys (admin): create, list, revoke"),
     ),
-    // SeriesFormat and PlotKind are referenced by query parameters, and the events' data by the event
-    // stream's schema (`events::document_stream`), which utoipa does not collect on its own.
-    components(schemas(Problem, crate::validation::FieldError, series::SeriesFormat, routes::plots::PlotKind,
+    // SeriesFormat and PlotKind are referenced by query parameters, the events' data by the event
+    // stream's schema (`events::document_stream`) and the series lines by the NDJSON schema
+    // (`series_body::document_lines`), which utoipa does not collect on its own.
+    components(schemas(Problem, crate::validation::FieldError, crate::series::SeriesFormat, routes::plots::PlotKind,
         routes::campaigns::ManifestFormat, routes::campaigns::TrendFormat, routes::dataset::DatasetFormat,
-        events::ChunkEvent, events::ProgressEvent, events::DoneEvent, events::ErrorEvent))
+        events::ChunkEvent, events::ProgressEvent, events::DoneEvent, events::ErrorEvent,
+        crate::series::HeaderLine, crate::series::ChunkLine, crate::series::EndLine))
 )]
 struct ApiDoc;
 
@@ -98,7 +99,28 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     let mut doc = documented_routes().1;
     auth::document_security(&mut doc);
     events::document_stream(&mut doc);
+    series_body::document_lines(&mut doc);
     doc
+}
+
+/// Sets the schema of `media` in the 200 response of `GET path` to `schema` (JSON), for what
+/// utoipa's attributes cannot say (streams of typed frames or lines).
+fn set_get_response_schema(doc: &mut utoipa::openapi::OpenApi, path: &str, media: &str, schema: serde_json::Value) {
+    use utoipa::openapi::{RefOr, Schema};
+    let Ok(schema) = serde_json::from_value::<RefOr<Schema>>(schema) else { return };
+    let content = doc
+        .paths
+        .paths
+        .get_mut(path)
+        .and_then(|item| item.get.as_mut())
+        .and_then(|operation| operation.responses.responses.get_mut("200"))
+        .and_then(|response| match response {
+            RefOr::T(response) => response.content.get_mut(media),
+            RefOr::Ref(_) => None,
+        });
+    if let Some(RefOr::T(content)) = content {
+        content.schema = Some(schema);
+    }
 }
 
 /// The OpenAPI document as pretty JSON with a final newline.

@@ -1,9 +1,9 @@
 //! Response bodies: what the API shows of jobs, bearings and presets.
 
-use super::problem::Problem;
 use super::spectrum_params::BandOrigin;
 use crate::bearing::{CatalogEntry, ElementKind, FaultFrequencies, GeometrySpec};
 use crate::jobs::simulation::ChannelSummary;
+use crate::problem::Problem;
 use crate::signal::Analysis;
 use crate::sim::{Plan, SimulationRequest};
 use crate::store::{AttemptRecord, JobId, JobRecord, JobStatus, SolverTotals};

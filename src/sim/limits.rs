@@ -26,7 +26,9 @@ impl Limits {
             max_duration_s: f64::INFINITY,
             max_settle_s: f64::INFINITY,
             max_steps_per_job: u64::MAX,
-            min_sample_rate_hz: 0.0,
+            // A rate must still be a rate: no configuration accepts 0 Hz (`Config` refuses a
+            // minimum that is not positive), so neither does this.
+            min_sample_rate_hz: f64::MIN_POSITIVE,
             max_sample_rate_hz: f64::INFINITY,
             max_channels: usize::MAX,
         }

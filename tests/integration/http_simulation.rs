@@ -171,6 +171,12 @@ async fn a_preset_runs_to_success_and_every_form_of_its_signal_agrees() {
     // JSON: one document.
     let (_, doc) = get_json(&server, &format!("/v1/simulations/{id}/series?format=json")).await;
     assert_eq!(doc["sample_count"], 2560);
+    let typed: spall::series::SeriesDocument =
+        serde_json::from_value(doc.clone()).expect("the documented fields, no other");
+    assert_eq!(
+        (typed.status.as_str(), typed.channels.len(), typed.units["accel_y"].as_str()),
+        ("succeeded", 2, "m/s^2")
+    );
     let y: Vec<f32> = doc["samples"]["accel_y"].as_array().unwrap().iter().map(|v| f(v) as f32).collect();
     assert_eq!(y, columns[1]);
 

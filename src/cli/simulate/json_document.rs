@@ -3,7 +3,7 @@
 //! anonymous temporary file while the run goes and read back in blocks: memory stays bounded by
 //! the chunk and block sizes, whatever the signal's length.
 
-use crate::http::series::Selection;
+use crate::series::{Selection, json_document_head};
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 
@@ -40,17 +40,7 @@ impl JsonDocument {
     /// Writes the whole document, in the bytes the API's `format=json` writes for a job in `status`.
     pub(super) fn write_to(&mut self, out: &mut dyn Write, status: &str) -> std::io::Result<()> {
         let s = &self.selection;
-        let units: serde_json::Map<String, serde_json::Value> =
-            s.names.iter().zip(&s.units).map(|(n, u)| (n.clone(), serde_json::Value::from(u.clone()))).collect();
-        write!(
-            out,
-            r#"{{"sample_rate_hz":{},"start_s":{},"channels":{},"units":{},"status":{},"samples":{{"#,
-            s.sample_rate_hz,
-            s.first as f64 / s.sample_rate_hz,
-            serde_json::to_string(&s.names).map_err(std::io::Error::other)?,
-            serde_json::Value::Object(units),
-            serde_json::to_string(status).map_err(std::io::Error::other)?,
-        )?;
+        out.write_all(json_document_head(s, status).as_bytes())?;
         let mut bytes = vec![0u8; BLOCK_SAMPLES * 4];
         let mut text = Vec::with_capacity(BLOCK_SAMPLES * 14);
         for (k, (spill, name)) in self.spills.iter_mut().zip(&s.names).enumerate() {

@@ -4,12 +4,12 @@
 use crate::bearing::{BearingSpec, Geometry};
 use crate::http::error::ApiError;
 use crate::http::extract::{Params, RawBody, is_json, parse_job_id, parse_json_body, parse_query};
-use crate::http::problem::Problem;
 use crate::http::spectrum_params::{BandOrigin, SpectrumParams, SpectrumRequest, validate};
 use crate::http::state::AppState;
 use crate::http::views::SimulationSpectrum;
 use crate::model::SpeedSchedule;
 use crate::plot;
+use crate::problem::Problem;
 use crate::signal::analysis::MAX_ANALYSIS_SAMPLES;
 use crate::signal::notes::Note;
 use crate::signal::recording::{Column, DecodeOptions, Format, Unit, decode, from_samples};

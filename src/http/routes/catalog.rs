@@ -3,8 +3,8 @@
 use crate::bearing::{FaultFrequencies, catalog};
 use crate::http::error::ApiError;
 use crate::http::extract::Params;
-use crate::http::problem::Problem;
 use crate::http::views::{BearingFrequencies, BearingList, BearingView, PresetList};
+use crate::problem::Problem;
 use crate::validation::{FieldError, FieldErrors};
 use axum::Json;
 use axum::extract::Path;

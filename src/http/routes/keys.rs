@@ -3,8 +3,8 @@
 use crate::auth::{IssueError, NewKey, Principal, issue_key, revoke_key};
 use crate::http::error::ApiError;
 use crate::http::extract::JsonBody;
-use crate::http::problem::Problem;
 use crate::http::state::AppState;
+use crate::problem::Problem;
 use crate::store::{KeyRecord, QuotaOverrides, Role};
 use crate::validation::FieldError;
 use axum::Json;

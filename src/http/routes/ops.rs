@@ -1,9 +1,9 @@
 //! Operations: liveness, readiness (503 while draining) and Prometheus metrics.
 
 use crate::http::error::ApiError;
-use crate::http::problem::Problem;
 use crate::http::state::AppState;
 use crate::http::views::Health;
+use crate::problem::Problem;
 use axum::Json;
 use axum::extract::State;
 use axum::http::{HeaderValue, header};

@@ -7,11 +7,11 @@ use crate::auth::Principal;
 use crate::http::auth::visible_job;
 use crate::http::error::ApiError;
 use crate::http::extract::{Params, QueryParams, parse_job_id};
-use crate::http::problem::Problem;
-use crate::http::series::Selection;
 use crate::http::spectrum_params::{BandOrigin, SpectrumParams, speed_varies, validate};
 use crate::http::state::AppState;
 use crate::plot::{self, Caption, Size, Trace};
+use crate::problem::Problem;
+use crate::series::Selection;
 use crate::signal::SpectrumKind;
 use crate::store::{JobRecord, JobStatus, read_channel};
 use crate::validation::FieldError;
@@ -255,14 +255,13 @@ async fn draw_waveform(
 ) -> Result<String, ApiError> {
     let channel = params.channel.clone().or_else(|| record.plan.channels.first().cloned());
     // The series names its parameter `channels`; here it is `channel`.
-    let selection = Selection::of(record, channel.as_deref(), params.start_s, params.end_s).map_err(|e| match e {
-        ApiError::Validation(errors) => ApiError::Validation(
+    let selection = Selection::of(record, channel.as_deref(), params.start_s, params.end_s).map_err(|errors| {
+        ApiError::Validation(
             errors
                 .into_iter()
                 .map(|e| FieldError { pointer: e.pointer.replace("/channels", "/channel"), ..e })
                 .collect(),
-        ),
-        e => e,
+        )
     })?;
     let (index, name, unit) = (selection.channels[0], &selection.names[0], &selection.units[0]);
     let samples = usize::try_from(selection.end).unwrap_or(usize::MAX);
@@ -289,7 +288,8 @@ async fn draw_fault_size(record: &JobRecord, params: &PlotParams, size: Size) ->
 fn fault_size_picture(record: &JobRecord, params: &PlotParams, size: Size) -> Result<String, ApiError> {
     // The window is checked as for the series (any channel will do for that).
     let selection =
-        Selection::of(record, record.plan.channels.first().map(String::as_str), params.start_s, params.end_s)?;
+        Selection::of(record, record.plan.channels.first().map(String::as_str), params.start_s, params.end_s)
+            .map_err(ApiError::Validation)?;
     let request: crate::sim::SimulationRequest = serde_json::from_value(record.request.clone())
         .map_err(|e| ApiError::Internal(format!("a stored request does not parse: {e}")))?;
     let sim = crate::sim::normalize(&request, &crate::sim::Limits::accepted())

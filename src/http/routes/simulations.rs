@@ -5,13 +5,12 @@ use crate::http::auth::visible_job;
 use crate::http::error::ApiError;
 use crate::http::events::{follow_events, last_possible_event_id};
 use crate::http::extract::{JsonBody, Params, QueryParams, page, page_expects, parse_job_id};
-use crate::http::problem::Problem;
-use crate::http::series::{
-    CsvEncoder, Encoder, NdjsonEncoder, Selection, SeriesFormat, WavEncoder, channel_body, follow, write_json_document,
-};
+use crate::http::series_body::{channel_body, follow, write_json_document};
 use crate::http::state::AppState;
 use crate::http::views::{SimulationList, SimulationStatus};
 use crate::jobs::{CancelOutcome, NewJob, SimulationJob, Submitted};
+use crate::problem::Problem;
+use crate::series::{CsvEncoder, Encoder, NdjsonEncoder, Selection, SeriesFormat, WavEncoder};
 use crate::sim::{SimulationRequest, normalize};
 use crate::store::{ChunkRead, IdempotencyTag, JobStatus, ListQuery, SeriesEnd};
 use crate::validation::FieldError;
@@ -251,7 +250,7 @@ impl QueryParams for SeriesParams {}
             content(
                 (String = "application/x-ndjson"),
                 (String = "text/csv"),
-                (Object = "application/json"),
+                (crate::series::SeriesDocument = "application/json"),
                 (Vec<u8> = "audio/wav"),
             )),
         (status = 400, description = "The id is not a UUID, or a parameter is unknown or repeated", body = Problem, content_type = "application/problem+json"),
@@ -271,7 +270,8 @@ pub async fn get_series(
     let id = parse_job_id(&id)?;
     let record = visible_job(&app, &principal, id).await?;
     let format = params.format.unwrap_or_default();
-    let selection = Selection::of(&record, params.channels.as_deref(), params.start_s, params.end_s)?;
+    let selection = Selection::of(&record, params.channels.as_deref(), params.start_s, params.end_s)
+        .map_err(ApiError::Validation)?;
     let store = app.store().clone();
     if !format.follows_live() && !record.status.is_terminal() {
         return Err(ApiError::JobConflict {

@@ -82,17 +82,24 @@ pub async fn get_json(server: &TestServer, path: &str) -> (u16, serde_json::Valu
     (status, r.json().await.unwrap())
 }
 
-/// Samples per channel from NDJSON lines, checking the header/chunk/end framing: (header, columns, end line).
+/// Samples per channel from NDJSON lines, checking the header/chunk/end framing and that each line
+/// reads as its documented type (`spall::series`): (header, columns, end line).
 pub fn ndjson_columns(lines: &[String]) -> (serde_json::Value, Vec<Vec<f32>>, serde_json::Value) {
     let parsed: Vec<serde_json::Value> = lines.iter().map(|l| serde_json::from_str(l).unwrap()).collect();
     let header = parsed.first().unwrap().clone();
     assert_eq!(header["type"], "header");
+    serde_json::from_value::<spall::series::HeaderLine>(header.clone()).expect("the header line is a HeaderLine");
+    let end = parsed.last().unwrap();
+    if end["type"] == "end" {
+        serde_json::from_value::<spall::series::EndLine>(end.clone()).expect("the end line is an EndLine");
+    }
     let channels: Vec<String> =
         header["channels"].as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
     let fs = header["sample_rate_hz"].as_f64().unwrap();
     let mut columns = vec![Vec::new(); channels.len()];
     for (i, chunk) in parsed[1..parsed.len() - 1].iter().enumerate() {
         assert_eq!(chunk["type"], "chunk");
+        serde_json::from_value::<spall::series::ChunkLine>(chunk.clone()).expect("a chunk line is a ChunkLine");
         assert_eq!(chunk["index"], i as u64);
         let expected_start = columns[0].len() as f64 / fs + header["start_s"].as_f64().unwrap();
         assert!((chunk["start_s"].as_f64().unwrap() - expected_start).abs() < 1e-9);
