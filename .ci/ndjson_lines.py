@@ -5,7 +5,8 @@ NDJSON reader, so this is the outside check of those lines).
 
 Validates every line of GET /v1/simulations/{id}/series (whole, and a window of one channel) with
 a JSON Schema 2020-12 validator (the `jsonschema` package schemathesis brings) and fails on the first
-line that does not match, or when a kind of line (header, chunk, end) never appeared.
+line that does not match, or when either stream lacks a kind of line (header, chunk, end). The
+error line's branch is not reached here: the seeded simulation succeeds.
 """
 
 import json
@@ -27,8 +28,9 @@ def main(base, sim):
     # The line schema's $refs point into the spec's components: validate inside the whole document.
     root = {"$schema": "https://json-schema.org/draft/2020-12/schema", "components": spec["components"], **line_schema}
     validator = jsonschema.Draft202012Validator(root)
-    seen = {}
+    counts = []
     for query in ["", "?channels=accel_y&start_s=0.01&end_s=0.02"]:
+        seen = {}
         body = get(f"{base}/v1/simulations/{sim}/series{query}")
         for number, text in enumerate(body.splitlines(), start=1):
             line = json.loads(text)
@@ -38,11 +40,12 @@ def main(base, sim):
                 print(f"  the line: {text[:300]}", file=sys.stderr)
                 return 1
             seen[line["type"]] = seen.get(line["type"], 0) + 1
-    missing = {"header", "chunk", "end"} - seen.keys()
-    if missing:
-        print(f"error: no {', '.join(sorted(missing))} line was seen: {seen}", file=sys.stderr)
-        return 1
-    print(f"== NDJSON lines valid against the spec: {seen}")
+        missing = {"header", "chunk", "end"} - seen.keys()
+        if missing:
+            print(f"error: series{query} had no {', '.join(sorted(missing))} line: {seen}", file=sys.stderr)
+            return 1
+        counts.append(seen)
+    print(f"== NDJSON lines valid against the spec: {counts}")
     return 0
 
 

@@ -50,10 +50,10 @@ struct Server {
 }
 
 async fn start(config: Config, work: WorkFactory) -> Server {
-    let store = spall::cli::serve::open_store(&config).await.expect("the store opens");
+    let store = spall::service::open_store(&config).await.expect("the store opens");
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
-    let state = spall::cli::serve::start_on(config, store, work, addr.port()).await.expect("the service starts");
+    let state = spall::service::start_on(config, store, work, addr.port()).await.expect("the service starts");
     let (stop, rx) = tokio::sync::oneshot::channel::<()>();
     let task = tokio::spawn(serve(listener, state, async move {
         let _ = rx.await;

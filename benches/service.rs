@@ -106,7 +106,7 @@ async fn over_http(client: &reqwest::Client, base: &str, body: &serde_json::Valu
 async fn start(config: Config) -> (String, tokio::sync::oneshot::Sender<()>) {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
-    let state = spall::cli::serve::start(config, spall::jobs::simulation::real_work(), addr.port()).await.unwrap();
+    let state = spall::service::start(config, spall::jobs::simulation::real_work(), addr.port()).await.unwrap();
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     tokio::spawn(serve(listener, state, async move {
         let _ = rx.await;
@@ -151,7 +151,7 @@ async fn queue_overhead(config: Config, n: usize) -> (f64, f64) {
     let nothing: WorkFactory = Arc::new(|_sim: &spall::sim::Simulation, _| -> spall::jobs::Work {
         Box::new(|_ctx: &spall::jobs::RunContext| Ok(RunOutcome::default()))
     });
-    let state = spall::cli::serve::start(config, nothing, 0).await.unwrap();
+    let state = spall::service::start(config, nothing, 0).await.unwrap();
     let sim = normalize(&SimulationRequest::default(), &Config::embedded_default().limits.simulation_limits()).unwrap();
     let plan = SeriesPlan { channels: vec![], units: vec![], sample_rate_hz: 25600.0, total_samples: 0 };
     let mut times = Vec::new();

@@ -1,7 +1,9 @@
 //! spall: rolling-bearing vibration with early, evolving local faults (Zheng, Xiang & Luo 2024).
 //!
 //! The pure core (`bearing`, `model`, `solver`, `signal`, `sim`, `plot`) takes values and returns values;
-//! the shell (`jobs`, `store`, `http`, `cli`, `config`) does the I/O around it.
+//! the shell does the I/O around it, its imports running downward: `store` at the bottom; `jobs`,
+//! `campaign`, `problem`, `series` (the signal's encodings), `config` and `auth` on it; `http`
+//! above those; `service`, which assembles them; `cli`, the command line, on top.
 
 pub mod auth;
 pub mod bearing;
@@ -15,6 +17,7 @@ pub mod model;
 pub mod plot;
 pub mod problem;
 pub mod series;
+pub mod service;
 pub mod signal;
 pub mod sim;
 pub mod solver;

@@ -9,7 +9,7 @@ mod frequencies;
 mod keys;
 mod openapi;
 mod progress;
-pub mod serve;
+mod serve;
 mod simulate;
 
 /// spall: rolling-bearing vibration with early, evolving faults.

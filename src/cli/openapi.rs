@@ -8,5 +8,5 @@ pub struct OpenapiArgs {}
 
 /// Runs `spall openapi`.
 pub fn run(_args: OpenapiArgs) -> ExitCode {
-    super::print_out(&crate::http::openapi_json_text())
+    super::print_out(&crate::service::openapi_json_text())
 }

@@ -252,7 +252,7 @@ mod tests {
             Box::new(|_ctx: &crate::jobs::RunContext| Ok(crate::jobs::RunOutcome::default()))
         });
         let store: Arc<dyn crate::store::Store> = Arc::new(crate::store::MemoryStore::new());
-        let state = crate::cli::serve::start_on(Config::embedded_default(), store, factory, 0).await.unwrap();
+        let state = crate::service::start_on(Config::embedded_default(), store, factory, 0).await.unwrap();
         (state.clone(), app(state))
     }
 

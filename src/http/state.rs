@@ -27,7 +27,7 @@ struct Inner {
 }
 
 impl AppState {
-    /// State for `config` around a queue and the runner of this instance (see `cli::serve::start`).
+    /// State for `config` around a queue and the runner of this instance (see `service::start`).
     pub fn new(config: Config, queue: JobQueue, runner: Runner) -> Self {
         let spectra = SpectrumCache::new(config.store.spectrum_cache_entries, config.store.spectrum_cache_bytes);
         // Analyses share the cores with the simulations; as many at once as there are workers.

@@ -461,14 +461,15 @@ fn marker_settings(options: &AnalysisOptions) -> MarkerSettings {
     }
 }
 
-/// The envelope band: the caller's, or the kurtogram's choice on the signal's `bins`, with the
-/// narrowest band room for the `fastest` fault frequencies.
+/// The envelope band: the caller's, or the kurtogram's choice on the signal's `bins`, its
+/// narrowest band leaving room for `frequencies` (the nominal ones in Hz; in orders, those at the
+/// fastest speed).
 fn choose_band(
     bins: &[Complex64],
     n: usize,
     sample_rate_hz: f64,
     explicit: Option<Band>,
-    fastest: &FaultFrequencies,
+    frequencies: &FaultFrequencies,
     options: &AnalysisOptions,
     planner: &mut SpectrumPlanner,
 ) -> Result<(Band, BandSource, Option<KurtogramChoice>), SignalError> {
@@ -481,7 +482,7 @@ fn choose_band(
         sample_rate_hz,
         &KurtogramOptions {
             max_level: options.kurtogram_max_level.unwrap_or_else(|| default_kurtogram_level(n)),
-            min_bandwidth_hz: kurtogram_min_bandwidth_hz(fastest, options),
+            min_bandwidth_hz: kurtogram_min_bandwidth_hz(frequencies, options),
         },
         planner,
     )?;
@@ -489,7 +490,8 @@ fn choose_band(
 }
 
 /// The highest frequencies of an analysis in Hz: what the diagnosis reads, what the returned
-/// spectrum shows, and how far the envelope is computed to serve both.
+/// spectrum shows, and how far the envelope is computed (to serve both when the envelope is
+/// the spectrum returned; only the diagnosis otherwise).
 struct Reach {
     diagnosis_max_hz: f64,
     display_max_hz: f64,

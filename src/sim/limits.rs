@@ -19,8 +19,9 @@ pub struct Limits {
 }
 
 impl Limits {
-    /// Limits that refuse nothing, for a request read back from the store: it was checked against
-    /// the limits when it was accepted, and a later configuration does not take back what was accepted.
+    /// Limits that refuse nothing any configuration could accept, for a request read back from the
+    /// store: it was checked against the limits when it was accepted, and a later configuration does
+    /// not take back what was accepted.
     pub fn accepted() -> Self {
         Self {
             max_duration_s: f64::INFINITY,

@@ -355,14 +355,14 @@ fn serving_without_keys_on_a_network_address_is_refused() {
     assert!(!dir.path().join("s.db").exists(), "refused before opening the store");
 
     let mut config = Config::embedded_default();
-    assert_eq!(spall::cli::serve::start_refusal(&config), None, "the loopback default starts");
+    assert_eq!(spall::service::start_refusal(&config), None, "the loopback default starts");
     config.server.bind = "[::]:8080".parse().unwrap();
-    assert!(spall::cli::serve::start_refusal(&config).is_some());
+    assert!(spall::service::start_refusal(&config).is_some());
     config.auth.allow_anonymous_on_network = true;
-    assert_eq!(spall::cli::serve::start_refusal(&config), None, "explicitly allowed");
+    assert_eq!(spall::service::start_refusal(&config), None, "explicitly allowed");
     config.auth.allow_anonymous_on_network = false;
     config.auth.mode = AuthMode::ApiKey;
-    assert_eq!(spall::cli::serve::start_refusal(&config), None, "with keys");
+    assert_eq!(spall::service::start_refusal(&config), None, "with keys");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -243,8 +243,10 @@ fn refused_at(pointer: &str, value: f64, integer: bool) -> Vec<(String, String)>
     }
 }
 
-/// The spec's bounds on the request's numbers are the validator's own: a value just outside a
-/// bound is refused at that field, the bound itself is not (the configured limits, which vary by
+/// The spec's bounds on the request's numbers (those reached through plain objects: not inside
+/// lists or tagged variants such as `fault.size`) are the validator's own: a value just outside
+/// an inclusive bound, and an exclusive bound itself, are refused at that field; an inclusive
+/// bound is not (the configured limits, which vary by
 /// deployment, are lifted here: `Limits::accepted()`; where a bound of the model shadows the fixed
 /// one, `SHADOWED` says so and the refusal must name it). Schema-driven clients and the service agree.
 #[test]

@@ -49,7 +49,7 @@ pub fn test_config() -> Config {
 
 /// A server on `config`'s store running simulations with `work`.
 pub async fn start(config: Config, work: WorkFactory) -> TestServer {
-    let store = spall::cli::serve::open_store(&config).await.expect("the store opens");
+    let store = spall::service::open_store(&config).await.expect("the store opens");
     start_on(config, store, work).await
 }
 
@@ -57,7 +57,7 @@ pub async fn start(config: Config, work: WorkFactory) -> TestServer {
 pub async fn start_on(config: Config, store: Arc<dyn spall::store::Store>, work: WorkFactory) -> TestServer {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
-    let state = spall::cli::serve::start_on(config, store, work, addr.port()).await.expect("the service starts");
+    let state = spall::service::start_on(config, store, work, addr.port()).await.expect("the service starts");
     let (tx, rx) = oneshot::channel::<()>();
     let task = tokio::spawn(serve(listener, state.clone(), async move {
         let _ = rx.await;
