@@ -148,7 +148,7 @@ pub async fn serve_until_signal(config: Config) -> ExitCode {
         }
     };
     let local = listener.local_addr().unwrap_or(config.server.bind);
-    let backend: StoreBackend = config.store.backend;
+    let backend = config.store.backend;
     let state = match start(config.clone(), crate::jobs::simulation::real_work(), local.port()).await {
         Ok(state) => state,
         Err(e) => {

@@ -5,7 +5,7 @@
 
 use super::error::ApiError;
 use crate::problem::Problem;
-use crate::series::{Encoder, Selection, StreamEnd, json_document_head};
+use crate::series::{Encoder, Selection, StreamEnd, json_document_channel, json_document_head, json_document_tail};
 use crate::store::{ChunkRead, JobId, SeriesEnd, Store, StoreError};
 use axum::body::{Body, Bytes};
 use std::sync::Arc;
@@ -127,9 +127,7 @@ pub async fn write_json_document(
     let mut count = 0u64;
     for (k, (&channel, name)) in s.channels.iter().zip(&s.names).enumerate() {
         let one = Selection { channels: vec![channel], ..s.clone() };
-        if !send(&tx, format!("{}{}:[", if k > 0 { "," } else { "" }, serde_json::to_string(name).unwrap_or_default()))
-            .await
-        {
+        if !send(&tx, json_document_channel(k, name)).await {
             return;
         }
         let mut index = 0u64;
@@ -156,7 +154,7 @@ pub async fn write_json_document(
             return;
         }
     }
-    let _ = send(&tx, format!(r#"}},"sample_count":{count}}}"#)).await;
+    let _ = send(&tx, json_document_tail(count)).await;
 }
 
 /// Documents the NDJSON body of `GET /v1/simulations/{id}/series` in `doc`: each line is one of

@@ -84,17 +84,6 @@ pub enum DefectProfile {
     Arc,
 }
 
-impl DefectProfile {
-    /// Its name.
-    pub fn kind(&self) -> ProfileKind {
-        match self {
-            Self::Ramp { .. } => ProfileKind::Ramp,
-            Self::Rect => ProfileKind::Rect,
-            Self::Arc => ProfileKind::Arc,
-        }
-    }
-}
-
 /// How the ball meets the defect's sidewalls (MODEL.md §5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ImpactModel {
@@ -107,16 +96,6 @@ pub enum ImpactModel {
         /// Edge Hertz constant K_e (N/m^1.5); default half the raceway's.
         stiffness_n_per_m1_5: Option<f64>,
     },
-}
-
-impl ImpactModel {
-    /// Its name.
-    pub fn kind(&self) -> ImpactKind {
-        match self {
-            Self::None => ImpactKind::None,
-            Self::Edge { .. } => ImpactKind::Edge,
-        }
-    }
 }
 
 /// A local defect: where, how deep, how long (possibly growing) and how balls meet it.

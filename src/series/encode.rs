@@ -57,7 +57,7 @@ impl Encoder for NdjsonEncoder {
             units: s.names.iter().cloned().zip(s.units.iter().cloned()).collect(),
             samples_expected: s.end - s.first,
         };
-        tagged_line("header", &header)
+        tagged_line("header", &header).into_bytes()
     }
 
     fn chunk(&mut self, first_sample: u64, columns: &[&[f32]]) -> Vec<u8> {
@@ -82,7 +82,7 @@ impl Encoder for NdjsonEncoder {
 
     fn end(&mut self, samples: u64, how: &StreamEnd) -> String {
         let end = |status: &str| EndLine { samples, status: status.to_owned() };
-        let line = match how {
+        match how {
             StreamEnd::Complete { status } => tagged_line("end", &end(status)),
             StreamEnd::Cancelled => tagged_line("end", &end("cancelled")),
             StreamEnd::Failed(problem) => {
@@ -92,27 +92,27 @@ impl Encoder for NdjsonEncoder {
                     map.insert("problem_type".into(), problem.type_uri.clone().into());
                     map.insert("samples".into(), samples.into());
                 }
-                format!("{v}\n").into_bytes()
+                format!("{v}\n")
             }
-        };
-        String::from_utf8(line).unwrap_or_default()
+        }
     }
 }
 
 /// `{"type":"<kind>", ...fields of value}` and a newline.
-fn tagged_line(kind: &str, value: &impl Serialize) -> Vec<u8> {
+fn tagged_line(kind: &str, value: &impl Serialize) -> String {
     let mut line = match serde_json::to_value(value) {
         Ok(serde_json::Value::Object(fields)) => fields,
         _ => serde_json::Map::new(),
     };
     line.insert("type".into(), kind.into());
-    format!("{}\n", serde_json::Value::Object(line)).into_bytes()
+    format!("{}\n", serde_json::Value::Object(line))
 }
 
 /// The opening of the `format=json` document of `selection` for a job in `status`, up to the
 /// first channel's array: `{"sample_rate_hz":..,"start_s":..,"channels":[..],"units":{..},
 /// "status":"..","samples":{` (see `SeriesDocument`). The writer goes on with
-/// `"<name>":[values],...` and closes with `},"sample_count":N}`.
+/// [`json_document_channel`], the channel's values comma-separated, `]`, for each channel, and
+/// closes with [`json_document_tail`].
 pub fn json_document_head(selection: &Selection, status: &str) -> String {
     let s = selection;
     let units: std::collections::BTreeMap<&str, &str> =
@@ -125,6 +125,17 @@ pub fn json_document_head(selection: &Selection, status: &str) -> String {
         serde_json::to_string(&units).unwrap_or_default(),
         json_string(status),
     )
+}
+
+/// The opening of channel `k`'s array in the `format=json` document: `"<name>":[`, after a comma
+/// from the second channel on.
+pub fn json_document_channel(k: usize, name: &str) -> String {
+    format!("{}{}:[", if k > 0 { "," } else { "" }, json_string(name))
+}
+
+/// The end of the `format=json` document, after the last channel's `]`.
+pub fn json_document_tail(samples: u64) -> String {
+    format!(r#"}},"sample_count":{samples}}}"#)
 }
 
 /// CSV: `t_s,<channels...>`, one row per sample; an abnormal end is a final `# ...` comment line.

@@ -9,7 +9,10 @@ mod encode;
 mod lines;
 mod selection;
 
-pub use encode::{CsvEncoder, Encoder, NdjsonEncoder, StreamEnd, WavEncoder, json_document_head};
+pub use encode::{
+    CsvEncoder, Encoder, NdjsonEncoder, StreamEnd, WavEncoder, json_document_channel, json_document_head,
+    json_document_tail,
+};
 pub use lines::{ChunkLine, EndLine, HeaderLine, SeriesDocument};
 pub use selection::Selection;
 

@@ -19,17 +19,14 @@ pub struct Limits {
 }
 
 impl Limits {
-    /// Limits that refuse nothing any configuration could accept, for a request read back from the
-    /// store: it was checked against the limits when it was accepted, and a later configuration does
-    /// not take back what was accepted.
+    /// Limits that refuse nothing, for a request read back from the store: it was checked against
+    /// the limits when it was accepted, and a later configuration does not take back what was accepted.
     pub fn accepted() -> Self {
         Self {
             max_duration_s: f64::INFINITY,
             max_settle_s: f64::INFINITY,
             max_steps_per_job: u64::MAX,
-            // A rate must still be a rate: no configuration accepts 0 Hz (`Config` refuses a
-            // minimum that is not positive), so neither does this.
-            min_sample_rate_hz: f64::MIN_POSITIVE,
+            min_sample_rate_hz: 0.0,
             max_sample_rate_hz: f64::INFINITY,
             max_channels: usize::MAX,
         }

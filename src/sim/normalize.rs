@@ -732,13 +732,16 @@ fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (
     let settle = spec.settle_s.unwrap_or(defaults::SETTLE_S);
     errors.check_range("/output/settle_s", settle, 0.0, Limit::MaxSettleS(limits.max_settle_s), "s");
     let rate = spec.sample_rate_hz.unwrap_or(defaults::SAMPLE_RATE_HZ);
-    errors.check_range(
-        "/output/sample_rate_hz",
-        rate,
-        Limit::MinSampleRateHz(limits.min_sample_rate_hz),
-        Limit::MaxSampleRateHz(limits.max_sample_rate_hz),
-        "Hz",
-    );
+    // A rate is positive whatever the configuration; then the configured range.
+    if errors.check_positive("/output/sample_rate_hz", rate, f64::INFINITY, "Hz") {
+        errors.check_range(
+            "/output/sample_rate_hz",
+            rate,
+            Limit::MinSampleRateHz(limits.min_sample_rate_hz),
+            Limit::MaxSampleRateHz(limits.max_sample_rate_hz),
+            "Hz",
+        );
+    }
     let channels = spec.channels.clone().unwrap_or_else(|| vec![Channel::AccelX, Channel::AccelY]);
     if channels.is_empty() {
         errors.push("/output/channels", "at least one channel is needed");

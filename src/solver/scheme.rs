@@ -51,17 +51,6 @@ pub enum Scheme {
     },
 }
 
-impl Scheme {
-    /// Its name.
-    pub fn kind(&self) -> SchemeKind {
-        match self {
-            Self::NewmarkBeta { .. } => SchemeKind::Newmark,
-            Self::HhtAlpha { .. } => SchemeKind::Hht,
-            Self::GeneralizedAlpha { .. } => SchemeKind::GeneralizedAlpha,
-        }
-    }
-}
-
 impl Default for Scheme {
     fn default() -> Self {
         Self::AVERAGE_ACCELERATION

@@ -255,7 +255,7 @@ fn the_specs_bounds_on_request_numbers_are_the_validators() {
     let schemas = &spec["components"]["schemas"];
     let mut fields = Vec::new();
     bounded_fields(schemas, &schemas["SimulationRequest"], "", &mut fields);
-    assert!(fields.len() >= 20, "bounded numbers found: {fields:?}");
+    assert!(fields.len() >= 30, "bounded numbers found: {fields:?}");
     let mut disagreements = Vec::new();
     for field in &fields {
         let step = |v: f64| if field.integer { 1.0 } else { v.abs().max(1e-12) * 1e-6 };

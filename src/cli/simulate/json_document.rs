@@ -3,7 +3,7 @@
 //! anonymous temporary file while the run goes and read back in blocks: memory stays bounded by
 //! the chunk and block sizes, whatever the signal's length.
 
-use crate::series::{Selection, json_document_head};
+use crate::series::{Selection, json_document_channel, json_document_head, json_document_tail};
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 
@@ -48,8 +48,7 @@ impl JsonDocument {
             let mut file = spill.get_ref().try_clone()?;
             file.seek(SeekFrom::Start(0))?;
             let mut reader = BufReader::new(file);
-            let separator = if k > 0 { "," } else { "" };
-            write!(out, "{separator}{}:[", serde_json::to_string(name).map_err(std::io::Error::other)?)?;
+            out.write_all(json_document_channel(k, name).as_bytes())?;
             let mut remaining = self.samples;
             let mut first = true;
             while remaining > 0 {
@@ -69,7 +68,7 @@ impl JsonDocument {
             }
             out.write_all(b"]")?;
         }
-        write!(out, r#"}},"sample_count":{}}}"#, self.samples)
+        out.write_all(json_document_tail(self.samples).as_bytes())
     }
 }
 
