@@ -155,6 +155,12 @@ pub struct StoreConfig {
     pub url: String,
     /// Database connections per instance (readers on SQLite).
     pub pool_size: u32,
+    /// Longest wait for a database connection (PostgreSQL) or a lock (SQLite) before a request
+    /// answers 503 `store-unavailable` (s).
+    pub acquire_timeout_s: f64,
+    /// Longest one statement may run (s); every store operation as a whole is given
+    /// `acquire_timeout_s + statement_timeout_s`, so a black-holed connection cannot hang it.
+    pub statement_timeout_s: f64,
     /// Heartbeat interval of an instance (s).
     pub heartbeat_s: f64,
     /// An instance silent for this long is dead and its jobs are rescued (s).
@@ -173,6 +179,16 @@ pub struct StoreConfig {
     pub spectrum_cache_entries: usize,
     /// Bytes of cached spectrum documents kept at most.
     pub spectrum_cache_bytes: usize,
+}
+
+impl StoreConfig {
+    /// The store's timeouts.
+    pub fn timeouts(&self) -> crate::store::Timeouts {
+        crate::store::Timeouts {
+            acquire: std::time::Duration::from_secs_f64(self.acquire_timeout_s),
+            statement: std::time::Duration::from_secs_f64(self.statement_timeout_s),
+        }
+    }
 }
 
 /// Limits on one request's cost.
@@ -315,6 +331,13 @@ impl Config {
         }
         if st.pool_size == 0 {
             return bad("store.pool_size", "must be at least 1");
+        }
+        if !(st.acquire_timeout_s.is_finite() && st.acquire_timeout_s >= 0.05 && st.acquire_timeout_s <= 3600.0) {
+            return bad("store.acquire_timeout_s", "must be a number of seconds from 0.05 to 3600");
+        }
+        if !(st.statement_timeout_s.is_finite() && st.statement_timeout_s >= 0.05 && st.statement_timeout_s <= 86400.0)
+        {
+            return bad("store.statement_timeout_s", "must be a number of seconds from 0.05 to 86400");
         }
         if !(st.heartbeat_s.is_finite() && st.heartbeat_s > 0.0) {
             return bad("store.heartbeat_s", "must be a positive number");

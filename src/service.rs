@@ -7,7 +7,7 @@
 use crate::config::{Config, StoreBackend};
 use crate::http::{AppState, serve};
 use crate::jobs::{Admission, JobMetrics, JobQueue, Registry, Runner, RunnerConfig, SimulationJob, WorkFactory};
-use crate::store::{MemoryStore, OpenError, PostgresStore, Retention, SqliteStore, Store, StoreError};
+use crate::store::{MemoryStore, OpenError, PostgresStore, Retention, SqliteStore, Store, StoreError, Watched};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -47,8 +47,8 @@ pub async fn open_store(config: &Config) -> Result<Arc<dyn Store>, OpenError> {
     let s = &config.store;
     Ok(match s.backend {
         StoreBackend::Memory => Arc::new(MemoryStore::new()),
-        StoreBackend::Sqlite => Arc::new(SqliteStore::open(&s.path, s.pool_size).await?),
-        StoreBackend::Postgres => Arc::new(PostgresStore::open(&s.url, s.pool_size).await?),
+        StoreBackend::Sqlite => Arc::new(SqliteStore::open_timed(&s.path, s.pool_size, s.timeouts()).await?),
+        StoreBackend::Postgres => Arc::new(PostgresStore::open_with(&s.url, s.pool_size, s.timeouts()).await?),
     })
 }
 
@@ -93,6 +93,9 @@ pub async fn start_on(
     work: WorkFactory,
     port: u16,
 ) -> Result<AppState, StartError> {
+    // Every operation bounded and observed: fast 503s while the database is away, readiness, one log
+    // line per loss and recovery.
+    let store: Arc<dyn Store> = Arc::new(Watched::new(store, config.store.timeouts()));
     let draining = Arc::new(AtomicBool::new(false));
     let admission = Admission {
         queue_capacity: config.jobs.queue_capacity,

@@ -407,7 +407,8 @@ impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         match &self {
             Self::Internal(detail) => tracing::error!(detail = %detail, "internal error"),
-            Self::StoreUnavailable { reason, .. } => tracing::error!(reason = %reason, "the job store is unavailable"),
+            // The store's health logs the loss and the recovery once; each refused request only here.
+            Self::StoreUnavailable { reason, .. } => tracing::debug!(reason = %reason, "the job store is unavailable"),
             _ => {}
         }
         let mut response = problem_response(&self.problem());

@@ -93,7 +93,8 @@ pub struct SimulationStatus {
     /// When it ended.
     pub finished_at: Option<DateTime<Utc>>,
     /// Attempts begun: 0 while first queued, 1 for a job that ran once; more when it was rescued after
-    /// its instance was lost or given back at a shutdown (it then ran again from its start).
+    /// its instance was lost, or given back at a shutdown or when the store could not be reached (it
+    /// then ran again from its start).
     #[schema(example = 1)]
     pub attempt: u32,
     /// The earlier attempts that did not finish the job, and why each ended (empty unless rescued).

@@ -54,6 +54,9 @@ pub enum StopReason {
     LeaseLost = 3,
     /// A write was fenced: the attempt no longer owns the job; write nothing.
     Fenced = 4,
+    /// A write could not reach the store: the attempt stops and its job is given back once the store
+    /// answers again.
+    StoreUnavailable = 5,
 }
 
 /// The flag a run checks between step batches, with the reason of the first stop asked.
@@ -77,6 +80,7 @@ impl StopFlag {
             2 => StopReason::Shutdown,
             3 => StopReason::LeaseLost,
             4 => StopReason::Fenced,
+            5 => StopReason::StoreUnavailable,
             _ => StopReason::None,
         }
     }

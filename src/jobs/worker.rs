@@ -7,7 +7,8 @@ use crate::store::{
     StoreError, StoredChunk,
 };
 use std::sync::Arc;
-use std::time::Instant;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
 
 /// Chunks the work may run ahead of the database.
@@ -15,22 +16,85 @@ const WRITE_QUEUE: usize = 16;
 /// Chunks written in one transaction at most.
 const WRITE_BATCH: usize = 32;
 
+/// This instance's lease as the instance itself judges it: valid until the lease's length after the
+/// last heartbeat the store acknowledged, counted from when that beat was *sent* (the store stamps it
+/// later, so the store never thinks the lease holds longer than the instance does). An attempt writes
+/// nothing once it has lapsed, even if the store answers again before anyone rescued the job.
+#[derive(Debug)]
+pub(crate) struct LeaseClock {
+    origin: Instant,
+    lease: Duration,
+    valid_until_us: AtomicU64,
+}
+
+impl LeaseClock {
+    /// A clock whose lease runs from now (the registration just beat).
+    pub fn new(lease: Duration) -> Self {
+        let clock = Self { origin: Instant::now(), lease, valid_until_us: AtomicU64::new(0) };
+        clock.renew(clock.origin);
+        clock
+    }
+
+    fn micros(&self, at: Instant) -> u64 {
+        u64::try_from(at.saturating_duration_since(self.origin).as_micros()).unwrap_or(u64::MAX)
+    }
+
+    /// A beat sent at `sent` was acknowledged.
+    pub fn renew(&self, sent: Instant) {
+        self.valid_until_us.fetch_max(self.micros(sent + self.lease), Ordering::AcqRel);
+    }
+
+    /// The instance gave its lease up (it was declared dead, or found itself silent past it).
+    pub fn lapse(&self) {
+        self.valid_until_us.store(0, Ordering::Release);
+    }
+
+    /// True while the lease holds.
+    pub fn holds(&self) -> bool {
+        self.micros(Instant::now()) < self.valid_until_us.load(Ordering::Acquire)
+    }
+}
+
+/// The end an attempt owes the store when the store did not answer: settled by the runner, with
+/// backoff, once it answers again.
+#[derive(Debug, Clone)]
+pub(crate) enum OwedEnd {
+    /// The attempt ran to its end (every chunk stored); only its end is to record.
+    Finish(Box<Finish>),
+    /// The attempt stopped unfinished: its job goes back to the queue, naming why.
+    GiveBack(AttemptEnd),
+}
+
+/// An end owed under `lease`.
+#[derive(Debug, Clone)]
+pub(crate) struct PendingEnd {
+    /// The attempt's lease (the store refuses the end when it no longer holds).
+    pub lease: Lease,
+    /// What is owed.
+    pub end: OwedEnd,
+    /// How long the attempt ran (s), for the job duration metric once a finish is recorded.
+    pub ran_s: f64,
+}
+
 /// How an attempt ended, as the runner counts it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone)]
 pub(crate) enum AttemptOutcome {
     /// The job ended with this status.
     Finished(JobStatus),
     /// The job went back to the queue (shutdown).
     Released,
-    /// The attempt lost its lease; another instance rescues the job.
+    /// The attempt was fenced out: another attempt, a rescue or a client owns the job now.
     Abandoned,
+    /// The store did not answer: the attempt's end is owed (never forgotten: the runner settles it).
+    Owed(PendingEnd),
 }
 
 /// Writes an attempt's chunks and progress in batches until the work hangs up; stops the work on a
-/// fenced write. Returns the error that stopped it, if any.
+/// fenced or failed write, or once this instance's lease lapsed. Returns the error that stopped it.
 pub(crate) async fn write_loop(
     store: Arc<dyn Store>,
     lease: Lease,
+    clock: Arc<LeaseClock>,
     mut messages: mpsc::Receiver<WriterMessage>,
     mut progress: watch::Receiver<Option<ProgressUpdate>>,
     stop: Arc<StopFlag>,
@@ -68,8 +132,15 @@ pub(crate) async fn write_loop(
         if chunks.is_empty() && update.is_none() && flushes.is_empty() {
             continue;
         }
-        let written =
-            if chunks.is_empty() && update.is_none() { Ok(()) } else { store.write(&lease, &chunks, update).await };
+        let written = if chunks.is_empty() && update.is_none() {
+            Ok(())
+        } else if !clock.holds() || stop.reason() == StopReason::LeaseLost {
+            // Fencing on this side too: past its lease the instance may have been declared dead and
+            // the job rescued; whatever the store would say, this attempt writes no more.
+            Err(StoreError::Unavailable("this instance's lease lapsed".into()))
+        } else {
+            store.write(&lease, &chunks, update).await
+        };
         chunks.clear();
         for done in flushes.drain(..) {
             let _ = done.send(written.clone());
@@ -78,11 +149,14 @@ pub(crate) async fn write_loop(
             if matches!(e, StoreError::Fenced { .. }) {
                 stop.stop(StopReason::Fenced);
                 tracing::warn!(job = %lease.job, attempt = lease.attempt, "this attempt no longer owns the job: stopping it");
-            } else {
-                // The database is unreachable: keep the run's chunks in order by stopping it; the lease
-                // runs out and another attempt starts from the beginning.
+            } else if !clock.holds() || stop.reason() == StopReason::LeaseLost {
                 stop.stop(StopReason::LeaseLost);
-                tracing::error!(job = %lease.job, error = %e, "cannot store the job's chunks: stopping this attempt");
+                tracing::warn!(job = %lease.job, attempt = lease.attempt, "the lease lapsed: stopping this attempt");
+            } else {
+                // Keep the run's chunks in order by stopping it: the job is given back once the store
+                // answers, and its next attempt starts from the beginning.
+                stop.stop(StopReason::StoreUnavailable);
+                tracing::warn!(job = %lease.job, error = %e, "cannot store the job's chunks: stopping this attempt");
             }
             return Err(e);
         }
@@ -90,11 +164,12 @@ pub(crate) async fn write_loop(
     Ok(())
 }
 
-/// Runs `work` for the claimed job of `lease` to its end and records that end. Must run inside tokio;
-/// the work runs on the blocking pool.
+/// Runs `work` for the claimed job of `lease` to its end and records that end (or, when the store does
+/// not answer, returns it owed). Must run inside tokio; the work runs on the blocking pool.
 pub(crate) async fn run_attempt(
     store: Arc<dyn Store>,
     lease: Lease,
+    clock: Arc<LeaseClock>,
     plan: SeriesPlan,
     work: Result<Work, JobFailure>,
     stop: Arc<StopFlag>,
@@ -103,7 +178,8 @@ pub(crate) async fn run_attempt(
     let (tx, rx) = mpsc::channel(WRITE_QUEUE);
     let runtime = tokio::runtime::Handle::current();
     let (ctx, progress) = RunContext::new(lease.job, plan, Arc::clone(&store), Arc::clone(&stop), tx, runtime);
-    let writer = tokio::spawn(write_loop(Arc::clone(&store), lease, rx, progress, Arc::clone(&stop)));
+    let writer =
+        tokio::spawn(write_loop(Arc::clone(&store), lease, Arc::clone(&clock), rx, progress, Arc::clone(&stop)));
     let span = tracing::Span::current();
     let joined = tokio::task::spawn_blocking(move || {
         let _entered = span.enter();
@@ -124,10 +200,18 @@ pub(crate) async fn run_attempt(
     };
     let written = writer.await.unwrap_or_else(|e| Err(StoreError::Unavailable(format!("writer task: {e}"))));
     let elapsed_s = began.elapsed().as_secs_f64();
+    let owed =
+        |end| (AttemptOutcome::Owed(PendingEnd { lease, end, ran_s: elapsed_s }), SolverTotals::default(), elapsed_s);
     let reason = stop.reason();
-    if matches!(reason, StopReason::Fenced | StopReason::LeaseLost) || written.is_err() {
-        tracing::warn!(job = %lease.job, attempt = lease.attempt, ?reason, "attempt abandoned; its job is rescued elsewhere");
+    if reason == StopReason::Fenced || matches!(written, Err(StoreError::Fenced { .. })) {
+        tracing::warn!(job = %lease.job, attempt = lease.attempt, "attempt fenced out; the job is another's now");
         return (AttemptOutcome::Abandoned, SolverTotals::default(), elapsed_s);
+    }
+    if reason == StopReason::LeaseLost || !clock.holds() {
+        return owed(OwedEnd::GiveBack(AttemptEnd::LeaseLost));
+    }
+    if reason == StopReason::StoreUnavailable || written.is_err() {
+        return owed(OwedEnd::GiveBack(AttemptEnd::StoreUnavailable));
     }
     if reason == StopReason::Shutdown && result.is_err() {
         return match store.release(&lease, AttemptEnd::ReleasedAtShutdown).await {
@@ -135,16 +219,14 @@ pub(crate) async fn run_attempt(
                 tracing::info!(job = %lease.job, samples, "job given back to the queue at shutdown");
                 (AttemptOutcome::Released, SolverTotals::default(), elapsed_s)
             }
-            Err(e) => {
-                tracing::warn!(job = %lease.job, error = %e, "could not give the job back; it is rescued when its lease expires");
-                (AttemptOutcome::Abandoned, SolverTotals::default(), elapsed_s)
-            }
+            Err(StoreError::Fenced { .. }) => (AttemptOutcome::Abandoned, SolverTotals::default(), elapsed_s),
+            Err(_) => owed(OwedEnd::GiveBack(AttemptEnd::ReleasedAtShutdown)),
         };
     }
     let finish = finish_of(samples, &result);
     let solver = finish.solver;
     let status = finish.status;
-    match store.finish(&lease, finish).await {
+    match store.finish(&lease, finish.clone()).await {
         Ok(_) => {
             tracing::info!(
                 status = status.as_str(),
@@ -156,9 +238,17 @@ pub(crate) async fn run_attempt(
             );
             (AttemptOutcome::Finished(status), solver, elapsed_s)
         }
-        Err(e) => {
-            tracing::warn!(job = %lease.job, error = %e, "could not record the job's end");
+        Err(StoreError::Fenced { .. }) => {
+            tracing::warn!(job = %lease.job, "the job's end was refused: the attempt no longer owns it");
             (AttemptOutcome::Abandoned, SolverTotals::default(), elapsed_s)
+        }
+        Err(e) => {
+            tracing::warn!(job = %lease.job, error = %e, "could not record the job's end; it is retried");
+            (
+                AttemptOutcome::Owed(PendingEnd { lease, end: OwedEnd::Finish(Box::new(finish)), ran_s: elapsed_s }),
+                solver,
+                elapsed_s,
+            )
         }
     }
 }
@@ -212,7 +302,8 @@ pub fn run_in_place(work: Work, plan: SeriesPlan) -> (u64, Result<RunOutcome, Ru
             tx,
             tokio::runtime::Handle::current(),
         );
-        let writer = tokio::spawn(write_loop(Arc::clone(&store), lease, rx, progress, stop));
+        let clock = Arc::new(LeaseClock::new(Duration::from_secs(3600)));
+        let writer = tokio::spawn(write_loop(Arc::clone(&store), lease, clock, rx, progress, stop));
         let (samples, result) = tokio::task::spawn_blocking(move || {
             let result = work(&ctx);
             (ctx.samples_emitted(), result)

@@ -488,6 +488,20 @@ impl Store for MemoryStore {
             .collect())
     }
 
+    async fn owned(&self, me: InstanceId) -> Result<Vec<Lease>, StoreError> {
+        let inner = self.lock();
+        Ok(inner
+            .jobs
+            .iter()
+            .filter(|(_, e)| e.owner == Some(me) && e.record.status == JobStatus::Running)
+            .map(|(id, e)| Lease { job: *id, attempt: e.record.attempt, owner: me })
+            .collect())
+    }
+
+    async fn ping(&self) -> Result<(), StoreError> {
+        Ok(())
+    }
+
     async fn write(
         &self,
         lease: &Lease,

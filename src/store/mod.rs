@@ -10,6 +10,7 @@
 //! Chunks are insert-only rows per attempt, so a retried attempt never mixes with a dead one's.
 
 mod campaign;
+mod guard;
 mod hub;
 mod keys;
 mod memory;
@@ -20,6 +21,7 @@ mod sql;
 mod sqlite;
 
 pub use campaign::{CampaignCancel, CampaignId, CampaignPage, CampaignQuery, CampaignRecord, CampaignTally};
+pub use guard::{Backoff, HealthState, StoreHealth, Watched, readiness};
 pub use hub::{Hub, JobWatch, POLL_INTERVAL};
 pub use keys::{KeyRecord, QuotaOverrides, Role};
 pub use memory::MemoryStore;
@@ -325,6 +327,29 @@ pub struct StoreStats {
     pub instances: u64,
 }
 
+/// How long the store waits for the database before it answers `Unavailable`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Timeouts {
+    /// Waiting for a connection (PostgreSQL) or a lock (SQLite's busy timeout) at most.
+    pub acquire: Duration,
+    /// One statement at most (PostgreSQL's `statement_timeout`); every operation as a whole is given
+    /// `acquire + statement` by [`Watched`], so a black-holed connection cannot hang it.
+    pub statement: Duration,
+}
+
+impl Default for Timeouts {
+    fn default() -> Self {
+        Self { acquire: Duration::from_secs(2), statement: Duration::from_secs(10) }
+    }
+}
+
+impl Timeouts {
+    /// The deadline of one store operation as a whole.
+    pub fn operation(&self) -> Duration {
+        self.acquire + self.statement
+    }
+}
+
 /// Tombstones remembered at most (16-byte ids; the oldest is forgotten first).
 pub const MAX_TOMBSTONES: u64 = 100_000;
 
@@ -337,6 +362,11 @@ pub trait Store: Send + Sync + 'static {
 
     /// The notification hub of this process: job changes, new jobs, cancellations.
     fn hub(&self) -> &Arc<Hub>;
+
+    /// The reachability every operation observed, when this store records it ([`Watched`] does).
+    fn health(&self) -> Option<&Arc<StoreHealth>> {
+        None
+    }
 
     /// Commits a new job unless its tenant's idempotency key is taken (then returns the holder), the
     /// shared queue already holds `admit.queue_capacity` jobs or its tenant `admit.tenant_max_queued`.
@@ -393,6 +423,13 @@ pub trait Store: Send + Sync + 'static {
 
     /// Jobs `me` runs whose cancellation was asked for (by any replica).
     async fn cancel_requests(&self, me: InstanceId) -> Result<Vec<JobId>, StoreError>;
+
+    /// The leases of the running jobs the store says `me` owns: after a claim whose answer was lost
+    /// (the claim may have committed), the runner gives back those it does not run.
+    async fn owned(&self, me: InstanceId) -> Result<Vec<Lease>, StoreError>;
+
+    /// One cheap round trip to the database: `Ok` when it answers (readiness).
+    async fn ping(&self) -> Result<(), StoreError>;
 
     /// Appends chunks and records progress under `lease`, in one transaction; `Fenced` when the lease
     /// no longer holds (nothing is written then).

@@ -4,6 +4,7 @@
 //! Every committed change sends `NOTIFY` with the job id only (payloads cap at 8000 bytes); one
 //! `LISTEN` connection per replica feeds its in-process [`Hub`], and followers poll as a fallback.
 
+use super::guard::Backoff;
 use super::rescue::Next;
 use super::sql::{
     AttemptRow, CampaignRow, JobRow, TallyGroup, View, campaign_columns, chunk_blob, chunk_from_blob, from_json,
@@ -13,7 +14,7 @@ use super::{
     Admit, AttemptEnd, Beat, CampaignCancel, CampaignId, CampaignPage, CampaignQuery, CampaignRecord, CampaignTally,
     CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId, JobPayload, JobRecord,
     JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page, ProgressUpdate, RescueReport,
-    Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, now_micros,
+    Retention, SeriesEnd, Store, StoreError, StoreStats, StoredChunk, Timeouts, now_micros,
 };
 use sqlx::postgres::{PgConnectOptions, PgListener, PgPoolOptions, PgRow};
 use sqlx::{PgConnection, PgPool, Row};
@@ -73,40 +74,71 @@ async fn notify(tx: &mut PgConnection, channel: &'static str, payload: String) -
     Ok(())
 }
 
+/// How long the notification connection may stay quiet before it is checked with a round trip (a
+/// black-holed connection sends no error; without the check it would wait for notifications forever).
+const LISTEN_CHECK: Duration = Duration::from_secs(5);
+
 /// Feeds `hub` from this replica's one LISTEN connection until the store is dropped; reconnects on loss
-/// (notifications sent meanwhile are lost: followers poll).
-async fn listen(pool: PgPool, hub: Weak<Hub>) {
+/// with capped exponential backoff (notifications sent meanwhile are lost: followers poll), logging
+/// once when it is lost and once when it is back.
+async fn listen(pool: PgPool, hub: Weak<Hub>, deadline: Duration) {
+    let mut backoff = Backoff::new(Duration::from_millis(200), Duration::from_secs(5));
+    let mut lost_since: Option<std::time::Instant> = None;
     loop {
-        match PgListener::connect_with(&pool).await {
-            Ok(mut listener) => {
-                if let Err(e) = listener.listen_all([JOB_CHANNEL, QUEUE_CHANNEL, CANCEL_CHANNEL]).await {
-                    tracing::warn!(error = %e, "LISTEN failed; retrying");
-                } else {
-                    loop {
-                        let notification = match listener.recv().await {
-                            Ok(n) => n,
-                            Err(e) => {
-                                tracing::warn!(error = %e, "the notification connection failed; reconnecting");
-                                break;
+        let connect = async {
+            let mut listener = PgListener::connect_with(&pool).await?;
+            listener.listen_all([JOB_CHANNEL, QUEUE_CHANNEL, CANCEL_CHANNEL]).await?;
+            Ok::<_, sqlx::Error>(listener)
+        };
+        let why = match tokio::time::timeout(deadline, connect).await {
+            Ok(Ok(mut listener)) => {
+                if let Some(since) = lost_since.take() {
+                    tracing::info!(lost_s = since.elapsed().as_secs_f64(), "notifications restored");
+                }
+                backoff.reset();
+                loop {
+                    tokio::select! {
+                        notification = listener.recv() => {
+                            let notification = match notification {
+                                Ok(n) => n,
+                                Err(e) => break e.to_string(),
+                            };
+                            let Some(hub) = hub.upgrade() else { return };
+                            let id = JobId::parse_str(notification.payload()).ok();
+                            match (notification.channel(), id) {
+                                (JOB_CHANNEL, Some(id)) => hub.job_changed(id),
+                                (CANCEL_CHANNEL, Some(id)) => hub.cancel_requested(id),
+                                (QUEUE_CHANNEL, _) => hub.job_queued(),
+                                _ => {}
                             }
-                        };
-                        let Some(hub) = hub.upgrade() else { return };
-                        let id = JobId::parse_str(notification.payload()).ok();
-                        match (notification.channel(), id) {
-                            (JOB_CHANNEL, Some(id)) => hub.job_changed(id),
-                            (CANCEL_CHANNEL, Some(id)) => hub.cancel_requested(id),
-                            (QUEUE_CHANNEL, _) => hub.job_queued(),
-                            _ => {}
+                        }
+                        () = tokio::time::sleep(LISTEN_CHECK) => {
+                            if hub.strong_count() == 0 {
+                                return;
+                            }
+                            let check = sqlx::query("SELECT 1").execute(&mut listener);
+                            match tokio::time::timeout(deadline, check).await {
+                                Ok(Ok(_)) => {}
+                                Ok(Err(e)) => break e.to_string(),
+                                Err(_) => break format!("no answer within {:.1} s", deadline.as_secs_f64()),
+                            }
                         }
                     }
                 }
             }
-            Err(e) => tracing::warn!(error = %e, "cannot open the notification connection; retrying"),
-        }
+            Ok(Err(e)) => e.to_string(),
+            Err(_) => format!("no connection within {:.1} s", deadline.as_secs_f64()),
+        };
         if hub.strong_count() == 0 {
             return;
         }
-        tokio::time::sleep(Duration::from_secs(1)).await;
+        if lost_since.is_none() {
+            lost_since = Some(std::time::Instant::now());
+            tracing::warn!(error = %why, "the notification connection is lost; reconnecting (followers poll meanwhile)");
+        } else {
+            tracing::debug!(error = %why, "the notification connection is still lost");
+        }
+        tokio::time::sleep(backoff.next_delay()).await;
     }
 }
 
@@ -291,13 +323,21 @@ async fn drop_job(tx: &mut PgConnection, id: JobId) -> Result<(), StoreError> {
 
 impl PostgresStore {
     /// Connects to `url` (a `postgres://` URL; `?options=-c%20search_path%3Dname` picks a schema) with a
-    /// pool of `pool_size` connections plus the listener's, and applies the migrations.
+    /// pool of `pool_size` connections plus the listener's, and applies the migrations; the default
+    /// [`Timeouts`].
     pub async fn open(url: &str, pool_size: u32) -> Result<Self, OpenError> {
+        Self::open_with(url, pool_size, Timeouts::default()).await
+    }
+
+    /// [`Self::open`] with `timeouts`: a connection is waited for `timeouts.acquire` at most, a
+    /// statement runs `timeouts.statement` at most (the server cancels it then).
+    pub async fn open_with(url: &str, pool_size: u32, timeouts: Timeouts) -> Result<Self, OpenError> {
         let db = |e: sqlx::Error| OpenError::Database { backend: "postgres", reason: e.to_string() };
-        let options = PgConnectOptions::from_str(url).map_err(db)?;
+        let statement_ms = timeouts.statement.as_millis().max(1).to_string();
+        let options = PgConnectOptions::from_str(url).map_err(db)?.options([("statement_timeout", statement_ms)]);
         let pool = PgPoolOptions::new()
             .max_connections(pool_size.max(1) + 1)
-            .acquire_timeout(Duration::from_secs(10))
+            .acquire_timeout(timeouts.acquire)
             .connect_with(options)
             .await
             .map_err(db)?;
@@ -306,7 +346,7 @@ impl PostgresStore {
             .await
             .map_err(|e| OpenError::Database { backend: "postgres", reason: format!("migration: {e}") })?;
         let hub = Arc::new(Hub::default());
-        let listener = tokio::spawn(listen(pool.clone(), Arc::downgrade(&hub)));
+        let listener = tokio::spawn(listen(pool.clone(), Arc::downgrade(&hub), timeouts.operation()));
         Ok(Self { pool, hub, listener })
     }
 
@@ -729,6 +769,29 @@ impl Store for PostgresStore {
             .await
             .map_err(unavailable)?;
         rows.iter().map(|r| r.try_get::<JobId, _>("id").map_err(unavailable)).collect()
+    }
+
+    async fn owned(&self, me: InstanceId) -> Result<Vec<Lease>, StoreError> {
+        let rows = sqlx::query("SELECT id, attempt FROM jobs WHERE owner = $1 AND status = 'running'")
+            .bind(me)
+            .fetch_all(&self.pool)
+            .await
+            .map_err(unavailable)?;
+        rows.iter()
+            .map(|r| {
+                let attempt: i64 = r.try_get("attempt").map_err(unavailable)?;
+                Ok(Lease {
+                    job: r.try_get("id").map_err(unavailable)?,
+                    attempt: u32::try_from(attempt).map_err(|_| StoreError::Corrupt(format!("attempt {attempt}")))?,
+                    owner: me,
+                })
+            })
+            .collect()
+    }
+
+    async fn ping(&self) -> Result<(), StoreError> {
+        sqlx::query("SELECT 1").execute(&self.pool).await.map_err(unavailable)?;
+        Ok(())
     }
 
     async fn write(

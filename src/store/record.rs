@@ -166,6 +166,30 @@ pub enum AttemptEnd {
     InstanceLost,
     /// The instance shut down before the attempt finished and gave the job back to the queue.
     ReleasedAtShutdown,
+    /// The instance could not reach the store within its lease: it stopped the attempt (fenced itself
+    /// out) and gave the job back once the store answered again.
+    LeaseLost,
+    /// A write of the attempt (chunks, progress or its end) failed because the store could not be
+    /// reached: the attempt stopped and its instance gave the job back once the store answered again.
+    StoreUnavailable,
+}
+
+impl AttemptEnd {
+    /// True when the attempt counts against `jobs.max_attempts`: every end but a clean shutdown's, so
+    /// a job that keeps losing its attempts (whatever loses them) fails instead of looping.
+    pub fn is_lost(self) -> bool {
+        !matches!(self, Self::ReleasedAtShutdown)
+    }
+
+    /// How the end reads in a message.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::InstanceLost => "its instance was lost",
+            Self::ReleasedAtShutdown => "released at shutdown",
+            Self::LeaseLost => "its instance lost its lease",
+            Self::StoreUnavailable => "the store was unavailable",
+        }
+    }
 }
 
 /// An earlier attempt of a job that did not finish it.
@@ -335,16 +359,8 @@ pub enum ChunkRead {
 
 /// The failure of a job whose every allowed attempt was lost, naming each attempt and how it ended.
 pub(crate) fn attempts_exhausted(attempts: u32, history: &[AttemptRecord]) -> JobFailure {
-    let ends: Vec<String> = history
-        .iter()
-        .map(|a| {
-            let how = match a.ended {
-                AttemptEnd::InstanceLost => "its instance was lost",
-                AttemptEnd::ReleasedAtShutdown => "released at shutdown",
-            };
-            format!("attempt {} on {}: {how}", a.attempt, a.instance)
-        })
-        .collect();
+    let ends: Vec<String> =
+        history.iter().map(|a| format!("attempt {} on {}: {}", a.attempt, a.instance, a.ended.describe())).collect();
     JobFailure::AttemptsExhausted {
         message: format!("the job was given up after {attempts} attempts ({})", ends.join("; ")),
         attempts,

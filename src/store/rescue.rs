@@ -49,7 +49,7 @@ pub(crate) fn after_attempt(
     });
     if cancel_requested {
         Next::Cancelled
-    } else if ended == AttemptEnd::InstanceLost && lost >= max_attempts {
+    } else if ended.is_lost() && lost >= max_attempts {
         Next::Failed(attempts_exhausted(attempt.attempt, history))
     } else {
         Next::Requeued
@@ -58,7 +58,7 @@ pub(crate) fn after_attempt(
 
 /// Lost attempts after this one ended.
 pub(crate) fn lost_after(lost_before: u32, ended: AttemptEnd) -> u32 {
-    lost_before + u32::from(ended == AttemptEnd::InstanceLost)
+    lost_before + u32::from(ended.is_lost())
 }
 
 #[cfg(test)]
@@ -92,5 +92,27 @@ mod tests {
         }
         assert_eq!(history.len(), 4);
         assert_eq!(after_attempt(&mut history, lost(5), 9, 3, true, now), Next::Cancelled, "a cancel wins");
+    }
+
+    #[test]
+    fn every_end_but_a_clean_shutdown_counts_against_the_attempts_and_is_named() {
+        for (ended, lost, name) in [
+            (AttemptEnd::InstanceLost, 1, "instance_lost"),
+            (AttemptEnd::LeaseLost, 1, "lease_lost"),
+            (AttemptEnd::StoreUnavailable, 1, "store_unavailable"),
+            (AttemptEnd::ReleasedAtShutdown, 0, "released_at_shutdown"),
+        ] {
+            assert_eq!(lost_after(2, ended), 2 + lost, "{ended:?}");
+            assert_eq!(serde_json::to_value(ended).unwrap(), name);
+        }
+        let now = Utc::now();
+        let mut history = Vec::new();
+        let unavailable = EndedAttempt { ended: AttemptEnd::StoreUnavailable, ..lost(1) };
+        match after_attempt(&mut history, unavailable, 1, 1, false, now) {
+            Next::Failed(JobFailure::AttemptsExhausted { message, .. }) => {
+                assert!(message.contains("the store was unavailable"), "{message}")
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }

@@ -13,7 +13,7 @@ use super::{
     Admit, AttemptEnd, Beat, CampaignCancel, CampaignId, CampaignPage, CampaignQuery, CampaignRecord, CampaignTally,
     CancelOutcome, ChunkRead, Claimed, Finish, Hub, Inserted, Instance, InstanceId, JobId, JobPayload, JobRecord,
     JobStatus, KeyRecord, Lease, ListQuery, MAX_TOMBSTONES, NewJobRow, OpenError, Page, ProgressUpdate, RescueReport,
-    Retention, Store, StoreError, StoreStats, StoredChunk, now_micros,
+    Retention, Store, StoreError, StoreStats, StoredChunk, Timeouts, now_micros,
 };
 use chrono::{DateTime, Utc};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
@@ -22,9 +22,6 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
-
-/// How long a statement waits for a lock held by another connection before it fails.
-const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// The store on one SQLite file.
 pub struct SqliteStore {
@@ -111,16 +108,22 @@ impl SqliteStore {
     /// Opens (creating it and its folder on first use) the store at `path`, applies the migrations,
     /// and takes its lock; `readers` connections serve reads.
     pub async fn open(path: &Path, readers: u32) -> Result<Self, OpenError> {
-        Self::open_with(path, readers, true).await
+        Self::open_with(path, readers, true, Timeouts::default()).await
+    }
+
+    /// [`Self::open`] with `timeouts`: a lock held by another process is waited for `timeouts.acquire`
+    /// at most (the busy timeout), then the operation answers `Unavailable`.
+    pub async fn open_timed(path: &Path, readers: u32, timeouts: Timeouts) -> Result<Self, OpenError> {
+        Self::open_with(path, readers, true, timeouts).await
     }
 
     /// Opens the store without its process lock, beside a running server: for administration commands
     /// (`spall keys`) that write a few rows, never claim jobs, and rely on SQLite's own locking.
     pub async fn open_for_tools(path: &Path) -> Result<Self, OpenError> {
-        Self::open_with(path, 1, false).await
+        Self::open_with(path, 1, false, Timeouts::default()).await
     }
 
-    async fn open_with(path: &Path, readers: u32, exclusive: bool) -> Result<Self, OpenError> {
+    async fn open_with(path: &Path, readers: u32, exclusive: bool, timeouts: Timeouts) -> Result<Self, OpenError> {
         if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(folder)
                 .map_err(|e| OpenError::Io { path: folder.display().to_string(), reason: e.to_string() })?;
@@ -132,14 +135,22 @@ impl SqliteStore {
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
-            .busy_timeout(BUSY_TIMEOUT);
-        let writer = SqlitePoolOptions::new().max_connections(1).connect_with(options.clone()).await.map_err(db)?;
+            .busy_timeout(timeouts.acquire);
+        // One writer: in-process writers queue for it, so its wait is the whole operation's deadline,
+        // not the acquire timeout (a burst of chunk writes must not fail for waiting its turn).
+        let writer = SqlitePoolOptions::new()
+            .max_connections(1)
+            .acquire_timeout(timeouts.operation())
+            .connect_with(options.clone())
+            .await
+            .map_err(db)?;
         sqlx::migrate!("migrations/sqlite")
             .run(&writer)
             .await
             .map_err(|e| OpenError::Database { backend: "sqlite", reason: format!("migration: {e}") })?;
         let reader = SqlitePoolOptions::new()
             .max_connections(readers.max(1))
+            .acquire_timeout(timeouts.acquire)
             .connect_with(options.read_only(true))
             .await
             .map_err(db)?;
@@ -735,6 +746,31 @@ impl Store for SqliteStore {
             .await
             .map_err(unavailable)?;
         rows.iter().map(|r| uuid(&r.try_get::<String, _>("id").map_err(unavailable)?)).collect()
+    }
+
+    async fn owned(&self, me: InstanceId) -> Result<Vec<Lease>, StoreError> {
+        let rows = sqlx::query("SELECT id, attempt FROM jobs WHERE owner = ? AND status = 'running'")
+            .bind(me.to_string())
+            .fetch_all(&self.reader)
+            .await
+            .map_err(unavailable)?;
+        rows.iter()
+            .map(|r| {
+                let attempt: i64 = r.try_get("attempt").map_err(unavailable)?;
+                Ok(Lease {
+                    job: uuid(&r.try_get::<String, _>("id").map_err(unavailable)?)?,
+                    attempt: u32::try_from(attempt).map_err(|_| StoreError::Corrupt(format!("attempt {attempt}")))?,
+                    owner: me,
+                })
+            })
+            .collect()
+    }
+
+    async fn ping(&self) -> Result<(), StoreError> {
+        // The writer's connection: a file locked by another process past the busy timeout, or a
+        // full disk, shows on writes; a read says the file is there and readable.
+        sqlx::query("SELECT 1").execute(&self.writer).await.map_err(unavailable)?;
+        Ok(())
     }
 
     async fn write(

@@ -28,4 +28,5 @@ mod http_spec_examples;
 mod physics;
 mod signal_cwru;
 mod store_conformance;
+mod store_faults;
 mod variable_speed;

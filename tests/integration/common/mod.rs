@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod binary;
+pub mod faulty;
 pub mod npz;
 pub mod stores;
 pub mod svg;
