@@ -29,4 +29,5 @@ mod physics;
 mod signal_cwru;
 mod store_conformance;
 mod store_faults;
+mod store_outage;
 mod variable_speed;

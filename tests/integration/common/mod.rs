@@ -4,6 +4,7 @@
 pub mod binary;
 pub mod faulty;
 pub mod npz;
+pub mod proxy;
 pub mod stores;
 pub mod svg;
 
