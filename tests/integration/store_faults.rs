@@ -186,3 +186,48 @@ crate::per_backend!(
     an_outage_shorter_than_the_lease_gives_the_job_back_once_the_store_answers,
     an_outage_longer_than_the_lease_fences_the_attempt_and_the_job_runs_again,
 );
+
+/// SQLite: the file write-locked by another connection (as another process would) past the busy
+/// timeout. Writes answer 503 and the running attempt is given back; reads are still served; once the
+/// lock goes, the job succeeds with its whole series.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sqlite_locked_past_its_busy_timeout_gives_the_attempt_back_and_serves_reads() {
+    use sqlx::Connection;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("spall.db");
+    let timeouts = spall::store::Timeouts { acquire: Duration::from_millis(300), statement: Duration::from_secs(2) };
+    let store = spall::store::SqliteStore::open_timed(&path, 2, timeouts).await.unwrap();
+    let gate = Arc::new(AtomicBool::new(false));
+    let mut config = test_config();
+    config.store.heartbeat_s = 0.2;
+    config.store.lease_s = 5.0;
+    config.store.acquire_timeout_s = 0.3;
+    config.jobs.workers = 1;
+    let server = start_on(config, Arc::new(store), sine_work(CHUNK, Some(Arc::clone(&gate)))).await;
+    let id = submit(&server).await;
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !progressed(&server, &id).await {
+        assert!(Instant::now() < deadline, "the job never stored its first chunk");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    // Another writer takes the file's write lock and holds it.
+    let mut other = sqlx::SqliteConnection::connect(&format!("sqlite://{}", path.display())).await.unwrap();
+    sqlx::query("BEGIN IMMEDIATE").execute(&mut other).await.unwrap();
+    gate.store(true, Ordering::Release);
+    let locked = Instant::now();
+    let mut refused = 0;
+    while locked.elapsed() < Duration::from_millis(1500) {
+        let began = Instant::now();
+        let r = server.client.post(server.url("/v1/simulations")).json(&request()).send().await.unwrap();
+        assert_eq!(r.status(), 503, "a write while the file is locked");
+        assert!(began.elapsed() < Duration::from_secs(3), "refused within the busy timeout, generously");
+        refused += 1;
+        let read = server.client.get(server.url(&format!("/v1/simulations/{id}"))).send().await.unwrap();
+        assert_eq!(read.status(), 200, "reads are still served");
+    }
+    assert!(refused > 0);
+    sqlx::query("ROLLBACK").execute(&mut other).await.unwrap();
+    other.close().await.unwrap();
+    succeeded_once(&server, &id, &[&["store_unavailable"]]).await;
+    server.shutdown().await;
+}
