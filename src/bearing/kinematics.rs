@@ -1,10 +1,10 @@
 //! Kinematic fault frequencies of a bearing with a fixed outer ring (MODEL.md §1).
 
 use super::Geometry;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The characteristic frequencies of a bearing at one shaft speed, in Hz and in shaft orders.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct FaultFrequencies {
     /// Shaft speed (rpm).
     pub shaft_speed_rpm: f64,
@@ -25,7 +25,7 @@ pub struct FaultFrequencies {
 }
 
 /// Characteristic frequencies divided by the shaft frequency.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct FaultOrders {
     /// FTF / f_r.
     pub ftf: f64,
@@ -69,7 +69,7 @@ impl FaultFrequencies {
 }
 
 /// The smallest and largest value of a quantity over a record.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct ValueRange {
     /// Smallest value.
     pub min: f64,
@@ -79,7 +79,7 @@ pub struct ValueRange {
 
 /// The characteristic frequencies of a record whose speed varies (MODEL.md §9): each a range over
 /// the record, in Hz; the orders do not depend on the speed.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct FaultFrequencyRanges {
     /// Shaft speed (rpm).
     pub shaft_speed_rpm: ValueRange,
@@ -97,6 +97,18 @@ pub struct FaultFrequencyRanges {
     pub two_bsf_hz: ValueRange,
     /// The frequencies as multiples of the shaft frequency: fixed lines in an order spectrum.
     pub orders: FaultOrders,
+}
+
+/// A job's characteristic frequencies as its status document states them: numbers when the shaft
+/// speed is constant, each a range over the output when it varies (the two shapes share no
+/// numeric field, so a document matches exactly one).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(untagged)]
+pub enum JobFaultFrequencies {
+    /// At a constant shaft speed.
+    Constant(FaultFrequencies),
+    /// Over an output whose shaft speed varies (MODEL.md §9).
+    Varying(FaultFrequencyRanges),
 }
 
 impl FaultFrequencyRanges {

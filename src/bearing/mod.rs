@@ -10,6 +10,6 @@ pub mod stiffness;
 pub use catalog::{CatalogEntry, lookup};
 pub use elliptic::complete_elliptic;
 pub use geometry::{ElementKind, Geometry, GeometryError};
-pub use kinematics::{FaultFrequencies, FaultFrequencyRanges, FaultOrders, ValueRange};
+pub use kinematics::{FaultFrequencies, FaultFrequencyRanges, FaultOrders, JobFaultFrequencies, ValueRange};
 pub use spec::{BearingSpec, GeometrySpec, ResolvedBearing};
 pub use stiffness::{ContactStiffness, StiffnessError, contact_stiffness};

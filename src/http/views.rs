@@ -1,7 +1,7 @@
 //! Response bodies: what the API shows of jobs, bearings and presets.
 
 use super::spectrum_params::BandOrigin;
-use crate::bearing::{CatalogEntry, ElementKind, FaultFrequencies, GeometrySpec};
+use crate::bearing::{CatalogEntry, ElementKind, FaultFrequencies, GeometrySpec, JobFaultFrequencies};
 use crate::jobs::simulation::ChannelSummary;
 use crate::problem::Problem;
 use crate::signal::Analysis;
@@ -101,8 +101,9 @@ pub struct SimulationStatus {
     /// The request with the preset applied and every default filled in: what actually runs.
     #[schema(value_type = SimulationRequest)]
     pub request: serde_json::Value,
-    /// The bearing's characteristic frequencies at the request's shaft speed.
-    #[schema(value_type = FaultFrequencies)]
+    /// The bearing's characteristic frequencies: numbers at the request's constant shaft speed,
+    /// `{min, max}` ranges over the output when `operating.speed_profile` varies it.
+    #[schema(value_type = JobFaultFrequencies)]
     pub fault_frequencies: serde_json::Value,
     /// What the run does, from the model's static state: the internal step actually used, step and
     /// sample counts, the ball and ring modes, the envelope band, the impact model.
