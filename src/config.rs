@@ -6,6 +6,10 @@ use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::Path;
 
+/// The longest `server.stream_keepalive_s` allowed (s): the API promises a live stream is never
+/// silent for longer (docs/api.md), below the common 15-30 s client and proxy idle timeouts.
+pub const MAX_STREAM_KEEPALIVE_S: f64 = 10.0;
+
 /// The configuration embedded in the binary: `cargo run` needs no file.
 pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
 
@@ -82,8 +86,9 @@ pub struct ServerConfig {
     pub body_read_timeout_s: f64,
     /// Grace period for running jobs at shutdown (s).
     pub shutdown_grace_s: f64,
-    /// Interval of SSE keep-alive comments (s).
-    pub sse_keepalive_s: f64,
+    /// Longest silence of a live stream (s): SSE keep-alive comments on `/events` and NDJSON
+    /// `progress` lines on `/series` while no chunk is ready.
+    pub stream_keepalive_s: f64,
     /// Origins browsers may call the API from (`["*"]`: any); empty: no CORS headers at all.
     pub cors_allow_origins: Vec<String>,
 }
@@ -273,8 +278,14 @@ impl Config {
         if !(self.server.shutdown_grace_s.is_finite() && self.server.shutdown_grace_s >= 0.0) {
             return bad("server.shutdown_grace_s", "must be a non-negative number");
         }
-        if !(self.server.sse_keepalive_s.is_finite() && self.server.sse_keepalive_s > 0.0) {
-            return bad("server.sse_keepalive_s", "must be a positive number");
+        let keepalive = self.server.stream_keepalive_s;
+        if !(keepalive.is_finite() && keepalive > 0.0 && keepalive <= MAX_STREAM_KEEPALIVE_S) {
+            return bad(
+                "server.stream_keepalive_s",
+                &format!(
+                    "must be a positive number of at most {MAX_STREAM_KEEPALIVE_S} s (clients time out on longer silences)"
+                ),
+            );
         }
         let origins = &self.server.cors_allow_origins;
         if origins.len() > 1 && origins.iter().any(|o| o == "*") {

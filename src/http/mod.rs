@@ -61,7 +61,7 @@ use utoipa_axum::routes;
     components(schemas(Problem, crate::validation::FieldError, crate::series::SeriesFormat, routes::plots::PlotKind,
         routes::campaigns::ManifestFormat, routes::campaigns::TrendFormat, routes::dataset::DatasetFormat,
         events::ChunkEvent, events::ProgressEvent, events::DoneEvent, events::ErrorEvent,
-        crate::series::HeaderLine, crate::series::ChunkLine, crate::series::EndLine))
+        crate::series::HeaderLine, crate::series::ChunkLine, crate::series::ProgressLine, crate::series::EndLine))
 )]
 struct ApiDoc;
 

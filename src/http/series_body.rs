@@ -9,7 +9,9 @@ use crate::series::{Encoder, Selection, StreamEnd, json_document_channel, json_d
 use crate::store::{ChunkRead, JobId, SeriesEnd, Store, StoreError};
 use axum::body::{Body, Bytes};
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::sync::mpsc;
+use tokio::time::Instant;
 
 /// Encoded pieces in flight per stream: bounds a slow client's memory to a few chunks.
 const IN_FLIGHT: usize = 4;
@@ -42,6 +44,9 @@ impl ApiError {
 /// Chunks are read from the job's current attempt. A job rescued mid-stream runs again from its start
 /// and produces the same chunks (same request, seed and chunk size), so the stream waits for the new
 /// attempt to reach the next chunk it has not sent and goes on from there: nothing is repeated or lost.
+///
+/// While it waits, the stream is never silent for longer than `keepalive`: the encoder's
+/// keep-alive line (NDJSON's `progress`) goes out once that long has passed since the last bytes.
 pub async fn follow(
     store: Arc<dyn Store>,
     id: JobId,
@@ -49,10 +54,14 @@ pub async fn follow(
     mut encoder: Box<dyn Encoder>,
     tx: Sender,
     mut closing: tokio::sync::watch::Receiver<bool>,
+    keepalive: Duration,
 ) {
     if !send(&tx, encoder.header()).await {
         return;
     }
+    // Measured from the last bytes sent, not from the last wake-up: progress notifications can
+    // wake the loop often without a chunk to send.
+    let mut last_sent = Instant::now();
     let mut changes = store.hub().watch(id);
     let mut index = 0u64;
     let mut sent = 0u64;
@@ -72,6 +81,7 @@ pub async fn follow(
                         if !send(&tx, bytes).await {
                             return;
                         }
+                        last_sent = Instant::now();
                     }
                     // A window that ends before the signal does is complete now; otherwise the job's end says how it ended.
                     if sent >= selection.end - selection.first && selection.end < selection.total {
@@ -88,6 +98,20 @@ pub async fn follow(
                     tokio::select! {
                         () = changes.changed() => continue,
                         _ = closing.changed() => {}
+                        () = tokio::time::sleep_until(last_sent + keepalive) => {
+                            let (status, progress) = match store.get(id).await {
+                                Ok(r) => (r.status.as_str(), r.progress),
+                                // The next read says what became of it.
+                                Err(_) => continue,
+                            };
+                            if let Some(line) = encoder.keep_alive(sent, status, progress)
+                                && !send(&tx, line).await
+                            {
+                                return;
+                            }
+                            last_sent = Instant::now();
+                            continue;
+                        }
                     }
                 }
                 StreamEnd::Failed(Box::new(ApiError::StreamInterrupted { retry_after_s: 1 }.problem_for(id)))
@@ -158,7 +182,7 @@ pub async fn write_json_document(
 }
 
 /// Documents the NDJSON body of `GET /v1/simulations/{id}/series` in `doc`: each line is one of
-/// `header` (`HeaderLine`), `chunk` (`ChunkLine`), `end` (`EndLine`), or `error` (a `Problem`
+/// `header` (`HeaderLine`), `chunk` (`ChunkLine`), `progress` (`ProgressLine`), `end` (`EndLine`), or `error` (a `Problem`
 /// whose type URI is under `problem_type`, with the `samples` sent before the failure), told
 /// apart by `type`. The schema describes one line, as the event stream's describes one event.
 pub fn document_lines(doc: &mut utoipa::openapi::OpenApi) {
@@ -191,6 +215,7 @@ pub fn document_lines(doc: &mut utoipa::openapi::OpenApi) {
         "oneOf": [
             line("header", "HeaderLine", "The first line: channels, units, sample rate, samples expected"),
             line("chunk", "ChunkLine", "A chunk of the signal, one array per channel"),
+            line("progress", "ProgressLine", "A keep-alive while a live stream has no new chunk (at least every server.stream_keepalive_s)"),
             line("end", "EndLine", "The last line of a stream not cut short by a failure"),
             error,
         ],

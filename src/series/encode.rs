@@ -1,6 +1,6 @@
 //! The encoders: chunks of a selection in, the bytes of one format out.
 
-use super::lines::{EndLine, HeaderLine};
+use super::lines::{EndLine, HeaderLine, ProgressLine};
 use super::selection::Selection;
 use crate::problem::Problem;
 use serde::Serialize;
@@ -28,6 +28,11 @@ pub trait Encoder: Send + 'static {
     fn chunk(&mut self, first_sample: u64, columns: &[&[f32]]) -> Vec<u8>;
     /// The end of the stream, after `samples` samples per channel.
     fn end(&mut self, samples: u64, how: &StreamEnd) -> String;
+    /// A keep-alive while a live stream waits for its next chunk, after `samples` samples per
+    /// channel, for a job in `status` at `progress`; `None` for a format that has no such line.
+    fn keep_alive(&mut self, _samples: u64, _status: &str, _progress: f64) -> Option<Vec<u8>> {
+        None
+    }
 }
 
 /// NDJSON lines as DESIGN.md describes them.
@@ -95,6 +100,11 @@ impl Encoder for NdjsonEncoder {
                 format!("{v}\n")
             }
         }
+    }
+
+    fn keep_alive(&mut self, samples: u64, status: &str, progress: f64) -> Option<Vec<u8>> {
+        let line = ProgressLine { status: status.to_owned(), progress, samples };
+        Some(tagged_line("progress", &line).into_bytes())
     }
 }
 
@@ -301,6 +311,11 @@ mod tests {
         assert_eq!((next.index, next.start_s), (1, 1.5));
         let (kind, end): (_, EndLine) = typed(e.end(3, &StreamEnd::Complete { status: "succeeded" }).as_bytes());
         assert_eq!((kind.as_str(), end), ("end", EndLine { samples: 3, status: "succeeded".into() }));
+        let (kind, progress): (_, ProgressLine) = typed(&e.keep_alive(3, "running", 0.25).unwrap());
+        assert_eq!(
+            (kind.as_str(), progress),
+            ("progress", ProgressLine { status: "running".into(), progress: 0.25, samples: 3 })
+        );
         // A failure: the problem document, its type URI under `problem_type`.
         let problem = Problem::new("solver-failure", "The solver failed", 500, "diverged");
         let line: serde_json::Value =
@@ -308,6 +323,18 @@ mod tests {
         assert_eq!(line["type"], "error");
         assert_eq!(line["problem_type"], problem.type_uri.as_str());
         assert_eq!((line["samples"].as_u64(), line["status"].as_u64()), (Some(3), Some(500)));
+    }
+
+    #[test]
+    fn only_ndjson_has_a_keep_alive_line() {
+        let s = selection(&["accel_y"], 0, 2);
+        assert!(
+            CsvEncoder::new(s.clone()).keep_alive(1, "running", 0.5).is_none(),
+            "CSV readers would take it for a row"
+        );
+        let line = NdjsonEncoder::new(s).keep_alive(1, "queued", 0.0).unwrap();
+        assert_eq!(line.last(), Some(&b'\n'), "one whole line");
+        assert_eq!(line.iter().filter(|&&b| b == b'\n').count(), 1);
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! bytes and the documented types cannot drift apart. The lines' schemas allow more fields (the
 //! spec adds the `type` to each); the document's refuses any it does not name.
 //!
-//! Every line has a `type`: `header`, `chunk`, `end`, or `error` (a problem document, whose own
+//! Every line has a `type`: `header`, `chunk`, `progress` (a keep-alive), `end`, or `error` (a problem document, whose own
 //! type URI moves to `problem_type`, with `samples` sent before the failure).
 
 use serde::{Deserialize, Serialize};
@@ -37,6 +37,17 @@ pub struct ChunkLine {
     pub start_s: f64,
     /// Its samples, one array per channel by name, each in the channel's unit (see the header).
     pub samples: BTreeMap<String, Vec<f32>>,
+}
+
+/// A keep-alive while a live stream has no new chunk: how far the job is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct ProgressLine {
+    /// The job's status (`queued` or `running`).
+    pub status: String,
+    /// Its progress, 0 to 1.
+    pub progress: f64,
+    /// Samples per channel sent so far in this stream.
+    pub samples: u64,
 }
 
 /// The last line of a stream that was not cut short by a failure.

@@ -13,7 +13,7 @@ pub use encode::{
     CsvEncoder, Encoder, NdjsonEncoder, StreamEnd, WavEncoder, json_document_channel, json_document_head,
     json_document_tail,
 };
-pub use lines::{ChunkLine, EndLine, HeaderLine, SeriesDocument};
+pub use lines::{ChunkLine, EndLine, HeaderLine, ProgressLine, SeriesDocument};
 pub use selection::Selection;
 
 use serde::Deserialize;

@@ -332,3 +332,51 @@ async fn while_draining_readiness_is_503_and_new_jobs_are_refused() {
     assert_eq!(server.client.get(server.url("/healthz")).send().await.unwrap().status(), 200);
     server.shutdown().await;
 }
+
+#[tokio::test]
+async fn a_live_ndjson_stream_says_progress_while_the_job_has_no_new_chunk() {
+    let mut config = test_config();
+    config.server.stream_keepalive_s = 0.2;
+    let gate = Arc::new(AtomicBool::new(false));
+    let server = start(config, sine_work(512, Some(gate.clone()))).await;
+    let (_, s) = post(&server, &short_request()).await;
+    let id = s["id"].as_str().unwrap().to_string();
+    let response = server.client.get(server.url(&format!("/v1/simulations/{id}/series"))).send().await.unwrap();
+    assert_eq!(response.status(), 200);
+    let mut lines = LineReader::new(response);
+    let kind = |line: &str| serde_json::from_str::<Value>(line).unwrap()["type"].as_str().unwrap().to_owned();
+    // The job is held after its first chunk: the stream must go on saying how far it is.
+    let mut seen = Vec::new();
+    let held = tokio::time::timeout(std::time::Duration::from_secs(60), async {
+        while let Some(line) = lines.next_line().await {
+            let progress_lines = seen.iter().filter(|l: &&String| kind(l) == "progress").count();
+            let after_chunk = seen.iter().any(|l: &String| kind(l) == "chunk");
+            seen.push(line);
+            if after_chunk && progress_lines >= 2 {
+                return;
+            }
+        }
+    })
+    .await;
+    assert!(held.is_ok(), "no keep-alive line while the job was held: {seen:?}");
+    let progress: Vec<spall::series::ProgressLine> = seen
+        .iter()
+        .filter(|l| kind(l) == "progress")
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("type");
+            serde_json::from_value(v).expect("a progress line is a ProgressLine and nothing more")
+        })
+        .collect();
+    let last = progress.last().unwrap();
+    assert_eq!((last.status.as_str(), last.samples), ("running", 512), "{seen:?}");
+    assert!(last.progress > 0.0 && last.progress < 1.0, "{seen:?}");
+    gate.store(true, Ordering::Relaxed);
+    seen.extend(lines.rest().await);
+    // Between the keep-alives the signal is whole: the progress lines left out, the stream reads as usual.
+    let signal: Vec<String> = seen.iter().filter(|l| kind(l) != "progress").cloned().collect();
+    let (_, columns, end) = ndjson_columns(&signal);
+    assert_eq!(columns[0].len(), 2560);
+    assert_eq!((end["type"].as_str(), end["samples"].as_u64()), (Some("end"), Some(2560)));
+    server.shutdown().await;
+}

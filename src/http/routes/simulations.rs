@@ -289,7 +289,7 @@ pub async fn get_series(
             } else {
                 Box::new(CsvEncoder::new(selection.clone()))
             };
-            tokio::spawn(follow(store, id, selection, encoder, tx, app.closing()));
+            tokio::spawn(follow(store, id, selection, encoder, tx, app.closing(), stream_keepalive(&app)));
         }
         SeriesFormat::Json => {
             tokio::spawn(write_json_document(store, id, selection, record.status.as_str(), tx));
@@ -318,7 +318,7 @@ pub async fn get_series(
                     "the selection is larger than a WAV file can hold (4 GiB); narrow start_s/end_s".into(),
                 )])
             })?;
-            tokio::spawn(follow(store, id, selection, Box::new(encoder), tx, app.closing()));
+            tokio::spawn(follow(store, id, selection, Box::new(encoder), tx, app.closing(), stream_keepalive(&app)));
         }
     }
     let mut response = Response::new(body);
@@ -350,7 +350,7 @@ impl QueryParams for EventsParams {}
     responses(
         (status = 200, description = "An event stream. `chunk` (id = index + 1): {index, start_sample, samples}; \
             `progress`: {status, progress, eta_s}; `done`: {status, samples, chunks}; `error`: a problem document. \
-            Keep-alive comments every server.sse_keepalive_s.", content_type = "text/event-stream", body = String),
+            Keep-alive comments every server.stream_keepalive_s (default 5 s, at most 10).", content_type = "text/event-stream", body = String),
         (status = 400, description = "The id or Last-Event-ID does not parse, Last-Event-ID is beyond what the \
             stream can have sent, or a query parameter was given (the stream takes none)", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such simulation", body = Problem, content_type = "application/problem+json"),
@@ -385,7 +385,11 @@ pub async fn get_events(
     }
     let (tx, rx) = tokio::sync::mpsc::channel(16);
     tokio::spawn(follow_events(app.store().clone(), id, last, tx, app.closing()));
-    let keepalive = Duration::from_secs_f64(app.config().server.sse_keepalive_s);
     let stream = tokio_stream::wrappers::ReceiverStream::new(rx);
-    Ok(Sse::new(stream).keep_alive(KeepAlive::new().interval(keepalive)).into_response())
+    Ok(Sse::new(stream).keep_alive(KeepAlive::new().interval(stream_keepalive(&app))).into_response())
+}
+
+/// The longest silence of a live stream (`server.stream_keepalive_s`).
+fn stream_keepalive(app: &AppState) -> Duration {
+    Duration::from_secs_f64(app.config().server.stream_keepalive_s)
 }
