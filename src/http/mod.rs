@@ -5,6 +5,7 @@ pub mod auth;
 pub mod error;
 pub mod events;
 pub mod extract;
+mod links;
 pub mod metrics;
 pub mod middleware;
 pub mod routes;
@@ -100,6 +101,7 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     auth::document_security(&mut doc);
     events::document_stream(&mut doc);
     series_body::document_lines(&mut doc);
+    links::document_links(&mut doc);
     doc
 }
 
