@@ -4,6 +4,7 @@
 
 use crate::store::{KeyRecord, sha256_hex};
 use std::fmt;
+use subtle::ConstantTimeEq;
 
 /// The prefix every key starts with (so secret scanners and people recognise one).
 pub const KEY_PREFIX: &str = "spall_";
@@ -56,18 +57,9 @@ impl ApiKey {
 
     /// True when this key's secret is the one `record` was made with, compared in constant time.
     pub fn matches(&self, record: &KeyRecord) -> bool {
-        record.id == self.id && constant_time_eq(self.secret_sha256().as_bytes(), record.secret_sha256.as_bytes())
+        // `subtle` compares in time that depends only on the lengths (both are 64 hex digits).
+        record.id == self.id && bool::from(self.secret_sha256().as_bytes().ct_eq(record.secret_sha256.as_bytes()))
     }
-}
-
-/// Compares two byte strings in time that depends only on their lengths.
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    if a.len() != b.len() {
-        return false;
-    }
-    let diff = a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y));
-    // Keeps the optimiser from turning the fold into an early-exit comparison.
-    std::hint::black_box(diff) == 0
 }
 
 /// Why a request's credentials are refused (all are `401`).

@@ -5,8 +5,11 @@
 //! counted in the shared store instead.
 
 use std::collections::HashMap;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, Instant};
+
+/// Where a limiter reads the time: the system's monotonic clock, or one a test holds still.
+pub type Clock = Arc<dyn Fn() -> Instant + Send + Sync>;
 
 /// A tenant's effective quotas (config defaults with the key's overrides).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,12 +34,36 @@ struct Bucket {
 const MAX_BUCKETS: usize = 10_000;
 
 /// Token buckets by tenant.
-#[derive(Debug, Default)]
 pub struct RateLimiter {
     buckets: Mutex<HashMap<String, Bucket>>,
+    clock: RwLock<Clock>,
+}
+
+impl Default for RateLimiter {
+    fn default() -> Self {
+        Self { buckets: Mutex::default(), clock: RwLock::new(Arc::new(Instant::now)) }
+    }
+}
+
+impl std::fmt::Debug for RateLimiter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RateLimiter").finish_non_exhaustive()
+    }
 }
 
 impl RateLimiter {
+    /// Reads the time from `clock` from now on (a test's frozen clock makes refusals exact,
+    /// whatever the machine's speed).
+    pub fn use_clock(&self, clock: Clock) {
+        *self.clock.write().unwrap_or_else(|e| e.into_inner()) = clock;
+    }
+
+    /// [`take`](Self::take) at the limiter's clock's time.
+    pub fn take_now(&self, tenant: &str, rate: f64, burst: u64) -> Result<(), Duration> {
+        let now = (self.clock.read().unwrap_or_else(|e| e.into_inner()))();
+        self.take(tenant, rate, burst, now)
+    }
+
     /// Takes one token from `tenant`'s bucket at time `now`, or says how long until one is there.
     pub fn take(&self, tenant: &str, rate: f64, burst: u64, now: Instant) -> Result<(), Duration> {
         let mut buckets = self.buckets.lock().unwrap_or_else(|e| e.into_inner());

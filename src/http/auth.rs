@@ -13,7 +13,6 @@ use axum::http::header;
 use axum::http::request::Parts;
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use std::time::Instant;
 
 /// The tenant a response was served to, for the per-tenant request counters.
 #[derive(Debug, Clone)]
@@ -57,7 +56,7 @@ pub async fn authenticate(State(app): State<AppState>, mut request: Request, nex
         return ApiError::Forbidden { role: principal.role, needed }.into_response();
     }
     if let Some(q) = principal.quotas
-        && let Err(wait) = app.rate_limiter().take(&principal.tenant, q.requests_per_s, q.burst, Instant::now())
+        && let Err(wait) = app.rate_limiter().take_now(&principal.tenant, q.requests_per_s, q.burst)
     {
         let response = ApiError::RateLimited {
             tenant: principal.tenant.clone(),

@@ -204,6 +204,10 @@ async fn a_flood_from_one_tenant_is_refused_while_another_tenants_job_starts(t: 
     config.jobs.queue_capacity = 1000;
     config.auth.quotas.max_queued_jobs = 8;
     let server = start_on(config, Arc::clone(&t.store), slow_work(Duration::from_millis(400))).await;
+    // The request-rate buckets see no time pass during the flood, however slow this machine is:
+    // the 30-token burst, then exactly 10 refusals.
+    let frozen = Instant::now();
+    server.state.rate_limiter().use_clock(Arc::new(move || frozen));
     let s = t.store.as_ref();
     let flood_rate = QuotaOverrides { requests_per_s: Some(2.0), burst: Some(30), ..QuotaOverrides::default() };
     let flooder = key_with(s, "flooder", Role::Submit, flood_rate).await;
