@@ -483,10 +483,13 @@ async fn the_presets_expand_to_a_cwru_like_set_and_an_xjtu_sy_like_life() {
     assert_eq!(code, 202, "{life}");
     assert_eq!((life["kind"].as_str(), life["request"]["seed"].as_u64()), (Some("life"), Some(2)));
     assert_eq!(life["request"]["life"]["snapshot_s"], 1.28);
+    // Seeded, so exact: the staged law (2 + 1.5 + 0.5 h nominal) reaches 0.8 mm at 5.13 h with
+    // seed 2; snapshots every 60 s from t = 0 up to the first at or past the failure size.
     let records = life["records"].as_u64().unwrap();
-    assert!((120..=361).contains(&records), "about 4 h of minutes: {records}");
     let failure_h = f(&life["failure_h"]);
-    assert!((1.0..6.0).contains(&failure_h), "{failure_h}");
+    assert!((failure_h - 5.130_501_302_083_333).abs() < 1e-9, "{failure_h}");
+    assert_eq!(records, (failure_h * 3600.0 / 60.0).ceil() as u64 + 1);
+    assert_eq!(records, 309);
 
     let (code, p, _) = post_campaign(&server, &json!({"preset": "nope"})).await;
     assert_eq!(code, 422);
