@@ -240,7 +240,19 @@ fn bad_configurations_are_refused() {
 #[test]
 fn the_x86_64_v3_cascade_gives_the_portable_cascades_bits() {
     if !x86_64_v3_available() {
-        eprintln!("SKIPPED: this CPU has no AVX2 + FMA, so there is only the portable cascade");
+        // CI sets SPALL_REQUIRE_SIMD=1 where /proc/cpuinfo lists both: there the comparison must run.
+        assert!(
+            std::env::var("SPALL_REQUIRE_SIMD").as_deref() != Ok("1"),
+            "SPALL_REQUIRE_SIMD=1 but this CPU has no AVX2 + FMA"
+        );
+        // Past the harness's capture, and into CI's count of skips (SPALL_SKIP_LOG).
+        let line =
+            "*** SKIPPED the_x86_64_v3_cascade_gives_the_portable_cascades_bits: this CPU has no AVX2 + FMA ***\n";
+        let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
+        if let Some(path) = std::env::var_os("SPALL_SKIP_LOG") {
+            let log = std::fs::OpenOptions::new().create(true).append(true).open(path);
+            let _ = log.and_then(|mut f| std::io::Write::write_all(&mut f, line.as_bytes()));
+        }
         return;
     }
     for n in FACTORS {

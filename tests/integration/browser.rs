@@ -49,8 +49,9 @@ fn driver() -> Option<Driver> {
     let required = std::env::var("SPALL_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
     let (Some(chromedriver), true) = (find_program("chromedriver"), std::path::Path::new(CHROMIUM).is_file()) else {
         assert!(!required, "SPALL_REQUIRE_BROWSER=1 but chromedriver or {CHROMIUM} is missing");
-        eprintln!(
-            "SKIPPED: no chromedriver/chromium (apt-get install -y chromium chromium-driver), so the browser test did not run"
+        crate::common::skip::skipped(
+            "a browser test",
+            "no chromedriver/chromium (apt-get install -y chromium chromium-driver)",
         );
         return None;
     };

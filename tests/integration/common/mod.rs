@@ -3,6 +3,7 @@
 
 pub mod binary;
 pub mod npz;
+pub mod skip;
 pub mod stores;
 pub mod svg;
 

@@ -52,14 +52,9 @@ pub fn postgres_url(test: &str) -> Option<String> {
         _ => {
             let required = std::env::var("SPALL_REQUIRE_POSTGRES").is_ok_and(|v| v == "1");
             assert!(!required, "{test}: SPALL_REQUIRE_POSTGRES=1 but SPALL_TEST_DATABASE_URL is not set");
-            // Past the harness's capture, so the skip is seen in a plain `cargo test`.
-            let _ = std::io::Write::write_all(
-                &mut std::io::stderr(),
-                format!(
-                    "\n*** SKIPPED {test}: no PostgreSQL (set SPALL_TEST_DATABASE_URL, e.g. \
-                     postgres://postgres@127.0.0.1:5432/test) ***\n"
-                )
-                .as_bytes(),
+            super::skip::skipped(
+                test,
+                "no PostgreSQL (set SPALL_TEST_DATABASE_URL, e.g. postgres://postgres@127.0.0.1:5432/test)",
             );
             None
         }

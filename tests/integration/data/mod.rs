@@ -1,10 +1,9 @@
 //! The real recordings of `../shared/data` (see its README), found through `SPALL_DATA_DIR`.
 //!
-//! A test skips only when the whole data folder is absent, and says so on the terminal (written
-//! straight to stderr, which the test harness does not capture). A folder that is there but lacks
+//! A test skips only when the whole data folder is absent, and says so on the terminal and in CI's
+//! count (`common::skip`). A folder that is there but lacks
 //! a file is a failure, and so is an absent folder when `SPALL_REQUIRE_DATA=1` (CI sets it).
 
-use std::io::Write;
 use std::path::PathBuf;
 
 /// `SPALL_DATA_DIR`, defaulting to `../shared/data` beside the repository.
@@ -21,11 +20,9 @@ pub fn cwru_file(file: &str) -> Option<PathBuf> {
     if !folder.is_dir() {
         let required = std::env::var("SPALL_REQUIRE_DATA").is_ok_and(|v| v == "1");
         assert!(!required, "SPALL_REQUIRE_DATA=1 but {} is not a folder", folder.display());
-        let _ = writeln!(
-            std::io::stderr(),
-            "SKIPPED: {} not found, so the real-data test for {file} did not run \
-             (set SPALL_DATA_DIR to the folder holding cwru/)",
-            folder.display()
+        crate::common::skip::skipped(
+            &format!("the real-data test for {file}"),
+            &format!("{} not found (set SPALL_DATA_DIR to the folder holding cwru/)", folder.display()),
         );
         return None;
     }
