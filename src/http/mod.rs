@@ -5,6 +5,7 @@ pub mod auth;
 pub mod error;
 pub mod events;
 pub mod extract;
+mod links;
 pub mod metrics;
 pub mod middleware;
 pub mod routes;
@@ -61,7 +62,7 @@ use utoipa_axum::routes;
     components(schemas(Problem, crate::validation::FieldError, crate::series::SeriesFormat, routes::plots::PlotKind,
         routes::campaigns::ManifestFormat, routes::campaigns::TrendFormat, routes::dataset::DatasetFormat,
         events::ChunkEvent, events::ProgressEvent, events::DoneEvent, events::ErrorEvent,
-        crate::series::HeaderLine, crate::series::ChunkLine, crate::series::EndLine))
+        crate::series::HeaderLine, crate::series::ChunkLine, crate::series::ProgressLine, crate::series::EndLine))
 )]
 struct ApiDoc;
 
@@ -100,6 +101,7 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     auth::document_security(&mut doc);
     events::document_stream(&mut doc);
     series_body::document_lines(&mut doc);
+    links::document_links(&mut doc);
     doc
 }
 

@@ -5,6 +5,7 @@ pub mod binary;
 pub mod faulty;
 pub mod npz;
 pub mod proxy;
+pub mod skip;
 pub mod stores;
 pub mod svg;
 
