@@ -4,7 +4,7 @@ NDJSON reader, so this is the outside check of those lines).
     python .ci/ndjson_lines.py BASE_URL SIMULATION_ID
 
 Validates every line of GET /v1/simulations/{id}/series (whole, and a window of one channel) with
-a JSON Schema 2020-12 validator (the `jsonschema` package schemathesis brings) and fails on the first
+a JSON Schema 2020-12 validator (the `jsonschema` package, installed beside schemathesis) and fails on the first
 line that does not match, or when either stream lacks a kind of line (header, chunk, end). The
 error line's branch is not reached here: the seeded simulation succeeds.
 """
