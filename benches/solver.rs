@@ -2,7 +2,8 @@
 //! anti-alias filter included), the pieces one step is made of, and the heap a run holds.
 //!
 //! Whole runs: the default request (UER204, 10 DOF, outer 0.3 mm, dt = 0.977 us), a healthy
-//! 6205 (11 DOF, the CWRU preset's operating point) and a 0.5 s staged-evolution run. Pieces, on
+//! 6205 (11 DOF, the CWRU presets' operating point), the CWRU outer race with and without the
+//! measurement path of MODEL.md §10 and a 0.5 s staged-evolution run. Pieces, on
 //! the default case: one Newton iteration (force + tangent + arrowhead solve), one Newmark step,
 //! one decimator push. A constant 1800 rpm run against a ramp and a sine profile of the same
 //! case gives the cost of a varying speed (MODEL.md §9). Memory: a counting global allocator gives the peak heap and the number of
@@ -319,7 +320,22 @@ fn main() {
     bench_run("default (UER204 outer 0.3 mm, 1 s, 25.6 kHz)", "{}");
     bench_run(
         "healthy 6205 (1797 rpm, 500 N, 1 s, 12 kHz)",
-        r#"{"preset": "cwru-6205-outer-1797", "fault": {"location": "none"}}"#,
+        r#"{"preset": "cwru-6205-healthy-1797", "output": {"channels": ["accel_x", "accel_y"]}}"#,
+    );
+    // The measurement path's cost (MODEL.md §10: at most 5 % of a step): the CWRU outer-race
+    // preset with the ring's channels only, then with the sensor's reading, then with the housing's too.
+    bench_run(
+        "cwru-6205-outer-1797 without the path (accel_x, accel_y)",
+        r#"{"preset": "cwru-6205-outer-1797", "output": {"channels": ["accel_x", "accel_y"]}}"#,
+    );
+    bench_run(
+        "cwru-6205-outer-1797 with the path (+ accel_sensor)",
+        r#"{"preset": "cwru-6205-outer-1797", "output": {"channels": ["accel_x", "accel_y", "accel_sensor"]}}"#,
+    );
+    bench_run(
+        "cwru-6205-outer-1797 with the path (+ accel_sensor, accel_housing_x/y)",
+        r#"{"preset": "cwru-6205-outer-1797",
+            "output": {"channels": ["accel_x", "accel_y", "accel_sensor", "accel_housing_x", "accel_housing_y"]}}"#,
     );
     bench_run(
         "staged zheng2024-outer-2100, 0.5 s",

@@ -44,6 +44,10 @@ pub struct Geometry {
 
 /// Default groove conformity f_i = f_o (MODEL.md §8).
 pub const DEFAULT_GROOVE_CONFORMITY: f64 = 0.52;
+/// The smallest total radial clearance (m): a negative value is a preload, an interference that
+/// keeps every ball loaded (MODEL.md §10 [extension]), down to -20 um.
+pub const MIN_CLEARANCE_M: f64 = -20e-6;
+
 /// Default total radial clearance (m), MODEL.md §8.
 pub const DEFAULT_CLEARANCE_M: f64 = 1e-6;
 
@@ -152,8 +156,15 @@ impl Geometry {
             }
         }
         let c = self.clearance_m;
-        if !(c.is_finite() && c >= 0.0) {
-            out.push(GeometryError::new("clearance_um", format!("{} um must be zero or positive", number(c * 1e6))));
+        if !(c.is_finite() && c >= MIN_CLEARANCE_M) {
+            out.push(GeometryError::new(
+                "clearance_um",
+                format!(
+                    "{} um is below {} um: a negative clearance is a preload (MODEL.md §10), at most 20 um of interference",
+                    number(c * 1e6),
+                    number(MIN_CLEARANCE_M * 1e6)
+                ),
+            ));
         } else if d.is_finite() && d > 0.0 && c > 0.05 * d {
             out.push(GeometryError::new(
                 "clearance_um",
@@ -239,7 +250,7 @@ mod tests {
         g.outer_groove_conformity = 0.5;
         assert_eq!(g.validate().unwrap_err().field, "outer_groove_conformity");
         let mut g = uer204();
-        g.clearance_m = -1e-6;
+        g.clearance_m = -21e-6;
         assert_eq!(g.validate().unwrap_err().field, "clearance_um");
     }
 

@@ -37,9 +37,10 @@ pub struct GeometrySpec {
     #[serde(default = "default_conformity")]
     #[schema(exclusive_minimum = 0.5, maximum = 0.6)]
     pub outer_groove_conformity: f64,
-    /// Total radial clearance (um), at most 5 % of D; default 1.
+    /// Total radial clearance (um), at most 5 % of D; default 1. A negative value, down to -20, is a
+    /// preload (an interference: every ball loaded, MODEL.md §10).
     #[serde(default = "default_clearance_um")]
-    #[schema(minimum = 0.0)]
+    #[schema(minimum = -20.0)]
     pub clearance_um: f64,
     /// Ball mass override (kg); default: steel ball of diameter D.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -262,7 +263,7 @@ mod tests {
         assert_eq!(b.geometry.inner_groove_conformity, 0.52);
         assert!((b.geometry.clearance_m - 1e-6).abs() < 1e-18);
         let bad: BearingSpec = serde_json::from_str(
-            r#"{"geometry": {"balls": 2, "ball_diameter_mm": -1, "pitch_diameter_mm": 34.55, "clearance_um": -3}}"#,
+            r#"{"geometry": {"balls": 2, "ball_diameter_mm": -1, "pitch_diameter_mm": 34.55, "clearance_um": -30}}"#,
         )
         .unwrap();
         let pointers: Vec<_> = bad.resolve().unwrap_err().into_iter().map(|e| e.pointer).collect();

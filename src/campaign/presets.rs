@@ -29,14 +29,16 @@ pub fn all() -> Vec<CampaignPreset> {
         CampaignPreset {
             name: "cwru-6205-classification",
             title: "A CWRU-like classification set: 6205-2RS JEM, none/outer/inner/ball x 0.18/0.36/0.53 mm x \
-                    1797/1772/1750/1730 rpm x 3 seeds (144 records of 1 s at 12 kHz, drive-end accelerometer axis)",
+                    1797/1772/1750/1730 rpm x 3 seeds (144 records of 1 s at 12 kHz: the ring's accel_y and the \
+                    housing accelerometer's accel_sensor)",
             source: "CWRU Bearing Data Center: SKF 6205-2RS JEM, EDM faults of 0.007/0.014/0.021 in, motor loads 0-3 HP \
-                     at 1797/1772/1750/1730 rpm, 12 kHz. The radial load is not published (500 N assumed, as in the \
-                     cwru-6205-outer-1797 preset); the motor load changes only the speed here. Records of `none` \
+                     at 1797/1772/1750/1730 rpm, 12 kHz. The radial load is not published (500 N assumed; the preload and \
+                     the measurement path of the cwru-6205-outer-1797 preset, MODEL.md §10); the motor load changes only the speed here. Records of `none` \
                      repeat the healthy bearing for each size (more healthy examples, as in the CWRU normal baseline).",
             request: request(serde_json::json!({
                 "kind": "sweep",
-                "base": {"preset": "cwru-6205-outer-1797", "output": {"duration_s": 1.0, "channels": ["accel_y"]}},
+                "base": {"preset": "cwru-6205-outer-1797",
+                         "output": {"duration_s": 1.0, "channels": ["accel_y", "accel_sensor"]}},
                 "axes": [
                     {"pointer": "/fault/location", "values": ["none", "outer", "inner", "ball"]},
                     {"pointer": "/fault/size/size_mm", "values": [0.1778, 0.3556, 0.5334]},

@@ -22,7 +22,7 @@ pub struct SpectrumParams {
     /// spectrum), `order_envelope` (the envelope resampled in shaft angle, in orders; the default when
     /// the job's speed varies) or `order` (the signal resampled in angle).
     pub kind: Option<SpectrumKind>,
-    /// The acceleration channel to analyse (default `accel_y` when the job has it, else `accel_x`).
+    /// The acceleration channel to analyse (default `accel_sensor` when the job has it, else `accel_y`, else the first).
     pub channel: Option<String>,
     /// Lower edge of the envelope band (Hz); give it with `band_high_hz`. Default: the job's
     /// `plan.envelope_band_hz`. The band used is always returned, never clamped.
@@ -109,6 +109,8 @@ pub fn validate(params: &SpectrumParams, record: &JobRecord) -> Result<SpectrumR
         plan.channels.iter().zip(&plan.units).filter(|(c, _)| is_acceleration(c)).map(|(c, _)| c.as_str()).collect();
     let channel = match &params.channel {
         Some(c) => Some(c.clone()),
+        // The housing accelerometer's reading first: what a monitoring backend measures (MODEL.md §10).
+        None if acceleration.contains(&"accel_sensor") => Some("accel_sensor".into()),
         None if acceleration.contains(&"accel_y") => Some("accel_y".into()),
         None => acceleration.first().map(|c| c.to_string()),
     };

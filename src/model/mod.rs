@@ -17,6 +17,7 @@ pub mod evolution;
 pub mod lanes;
 pub mod params;
 pub mod random;
+pub mod sensor;
 pub mod slip;
 pub mod speed;
 pub mod system;
@@ -29,6 +30,7 @@ pub use params::{
     DefectLocation, DefectParams, DefectProfile, ImpactKind, ImpactModel, ModelParams, ProfileKind, SlipParams,
     rpm_to_rad_per_s,
 };
+pub use sensor::{Background, MeasurementPath, SensorParams};
 pub use speed::{SpeedProfile, SpeedSample, SpeedSchedule};
 pub use system::{BearingSystem, FIRST_BALL, RING_X, RING_Y};
 #[cfg(test)]

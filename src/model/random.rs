@@ -16,6 +16,11 @@ pub mod streams {
     pub const MEASUREMENT_NOISE: u32 = 1;
     /// Ball j's slip jitter (j from 0) uses stream `SLIP_FIRST + j`.
     pub const SLIP_FIRST: u32 = 2;
+    /// The sensor background's white noise (MODEL.md §10): past the slip streams of the most
+    /// balls a geometry may have (100).
+    pub const SENSOR_NOISE: u32 = 110;
+    /// The random phases of the sensor background's shaft harmonics and tones.
+    pub const SENSOR_PHASES: u32 = 111;
 }
 
 /// Why a distribution could not be built.

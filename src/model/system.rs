@@ -494,6 +494,40 @@ impl BearingSystem {
         &self.scratch.edge_load
     }
 
+    /// The force the balls put on the outer race at the last evaluation (N, x and y): MODEL.md
+    /// §10's F_h = sum_j Q_o,j e_r,j, plus the reactions of an outer-race defect's edges. It reads
+    /// the loads of that evaluation (no contact is evaluated again); `u` is the state it was at
+    /// (the stepper's accepted state, one correction below tolerance from it), for the edges' normals.
+    pub fn housing_force_n(&self, u: &[f64]) -> [f64; 2] {
+        let n = self.k.balls;
+        let angles = &self.cage.angles;
+        let (mut fx, mut fy) = (0.0, 0.0);
+        for ((q, c), s) in self.scratch.outer_load[..n].iter().zip(&angles.cos[..n]).zip(&angles.sin[..n]) {
+            fx += q * c;
+            fy += q * s;
+        }
+        if !self.frame.edges_on_ring {
+            for &j in &self.frame.in_span {
+                let r = u[FIRST_BALL + j];
+                let (bx, by) = (r * angles.cos[j], r * angles.sin[j]);
+                for (e, &load) in self.scratch.edge_load[j].iter().enumerate() {
+                    if load == 0.0 {
+                        continue;
+                    }
+                    // The edge pushes the ball along n_e = (b - E)/|b - E|; the ball pushes the race back.
+                    let p = self.frame.edges[e];
+                    let (dx, dy) = (bx - p.x, by - p.y);
+                    let g = dx.hypot(dy);
+                    if g > 0.0 {
+                        fx -= load * dx / g;
+                        fy -= load * dy / g;
+                    }
+                }
+            }
+        }
+        [fx, fy]
+    }
+
     /// The shaft speed omega_s (rad/s) at the last frame.
     pub fn shaft_rate_rad_per_s(&self) -> f64 {
         if self.speed.is_some() { self.speed_now.rate_rad_per_s } else { self.k.shaft_rate }

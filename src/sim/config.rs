@@ -4,6 +4,7 @@
 use super::request::{Channel, FaultLocation};
 use crate::bearing::{FaultFrequencies, FaultFrequencyRanges, ResolvedBearing};
 use crate::model::SpeedProfile;
+use crate::model::sensor::SensorParams;
 use crate::model::{DefectProfile, ImpactModel};
 use crate::solver::Scheme;
 use serde_json::Value;
@@ -152,6 +153,8 @@ pub struct RunConfig {
     pub fault_frequencies: FaultFrequencies,
     /// With a varying speed, the frequencies' ranges over the output.
     pub fault_frequency_ranges: Option<FaultFrequencyRanges>,
+    /// The measurement path of MODEL.md §10, when the request has a `sensor` section.
+    pub sensor: Option<SensorParams>,
 }
 
 impl RunConfig {

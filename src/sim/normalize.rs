@@ -11,11 +11,15 @@ use super::limits::{
 use super::prepare::{Plan, prepare};
 use super::presets::apply_preset;
 use super::request::{
-    Channel, DynamicsSpec, FaultLocation, FaultSpec, ImpactSpec, OperatingSpec, OutputSpec, SimulationRequest,
-    SizeSpec, SolverSpec, SpeedProfileSpec,
+    BackgroundSpec, Channel, DynamicsSpec, FaultLocation, FaultSpec, HousingSpec, ImpactSpec, OperatingSpec,
+    OutputSpec, ResonanceSpec, SensorSpec, SimulationRequest, SizeSpec, SolverSpec, SpeedProfileSpec, ToneSpec,
 };
 use super::timing::timing_for;
 use crate::bearing::{BearingSpec, ElementKind, FaultFrequencies, FaultFrequencyRanges, GeometrySpec};
+use crate::model::sensor::{
+    BackgroundParams, HousingParams, MAX_RESONANCES, ResonanceParams, SensorParams, ToneParams,
+    defaults as sensor_defaults,
+};
 use crate::model::{DefectProfile, ImpactKind, ImpactModel, ModelError, ProfileKind, SpeedProfile, rpm_to_rad_per_s};
 use crate::solver::{Scheme, SchemeKind};
 use crate::validation::{FieldError, FieldErrors, Limit, number};
@@ -152,6 +156,14 @@ pub fn normalize(request: &SimulationRequest, limits: &Limits) -> Result<Simulat
     let (output, output_spec) = fill_output(merged.output.clone().unwrap_or_default(), limits, &mut errors);
     filled.output = Some(output_spec);
 
+    let sensor = merged.sensor.as_ref().map(|spec| {
+        let load_angle_deg = filled.operating.as_ref().and_then(|o| o.load_angle_deg).unwrap_or(defaults::ANGLE_DEG);
+        let (params, spec) = fill_sensor(spec, load_angle_deg, &output, &mut errors);
+        filled.sensor = Some(spec);
+        params
+    });
+    check_sensor_channels(&output, sensor.is_some(), &mut errors);
+
     let seed = merged.seed.unwrap_or(0);
     filled.seed = Some(seed);
 
@@ -176,6 +188,7 @@ pub fn normalize(request: &SimulationRequest, limits: &Limits) -> Result<Simulat
                 timing,
                 fault_frequencies,
                 fault_frequency_ranges: None,
+                sensor,
             };
             if config.operating.speed_profile.is_some() {
                 let (lo, hi) = config.speed_range_rpm();
@@ -213,6 +226,7 @@ fn without_channels(request: &SimulationRequest) -> SimulationRequest {
         solver: request.solver.clone(),
         output,
         seed: request.seed,
+        sensor: request.sensor.clone(),
     }
 }
 
@@ -726,6 +740,132 @@ fn fill_solver(spec: SolverSpec, errors: &mut FieldErrors) -> (Scheme, f64, Solv
     (scheme, dt, filled)
 }
 
+/// Most shaft harmonics and most tones a background may have.
+pub const MAX_BACKGROUND_LINES: usize = 32;
+
+/// The sensor section (MODEL.md §10) with its defaults, checked field by field.
+fn fill_sensor(
+    spec: &SensorSpec,
+    load_angle_deg: f64,
+    output: &Output,
+    errors: &mut FieldErrors,
+) -> (SensorParams, SensorSpec) {
+    let direction = spec.direction_deg.unwrap_or(load_angle_deg);
+    errors.check_range("/sensor/direction_deg", direction, -360.0, 360.0, "deg");
+    let h = spec.housing.clone().unwrap_or_default();
+    let housing = HousingParams {
+        mass_kg: h.mass_kg.unwrap_or(sensor_defaults::HOUSING_MASS_KG),
+        natural_hz: h.natural_hz.unwrap_or(sensor_defaults::HOUSING_HZ),
+        damping_ratio: h.damping_ratio.unwrap_or(sensor_defaults::HOUSING_DAMPING),
+    };
+    errors.check_positive("/sensor/housing/mass_kg", housing.mass_kg, 1e4, "kg");
+    errors.check_positive("/sensor/housing/natural_hz", housing.natural_hz, 1e5, "Hz");
+    errors.check_positive("/sensor/housing/damping_ratio", housing.damping_ratio, 2.0, "");
+    let resonance_specs = spec.resonances.clone().unwrap_or_else(|| {
+        vec![ResonanceSpec {
+            natural_hz: Some(sensor_defaults::RESONANCE_HZ),
+            damping_ratio: Some(sensor_defaults::RESONANCE_DAMPING),
+            gain: Some(sensor_defaults::RESONANCE_GAIN),
+        }]
+    });
+    if resonance_specs.len() > MAX_RESONANCES {
+        errors.push(
+            "/sensor/resonances",
+            format!("{} resonances exceed the limit of {MAX_RESONANCES}", resonance_specs.len()),
+        );
+    }
+    let mut resonances = Vec::with_capacity(resonance_specs.len().min(MAX_RESONANCES));
+    let mut filled_resonances = Vec::with_capacity(resonances.capacity());
+    for (i, r) in resonance_specs.iter().enumerate().take(MAX_RESONANCES) {
+        let p = ResonanceParams {
+            natural_hz: r.natural_hz.unwrap_or(sensor_defaults::RESONANCE_HZ),
+            damping_ratio: r.damping_ratio.unwrap_or(sensor_defaults::RESONANCE_DAMPING),
+            gain: r.gain.unwrap_or(sensor_defaults::RESONANCE_GAIN),
+        };
+        errors.check_positive(&format!("/sensor/resonances/{i}/natural_hz"), p.natural_hz, 1e5, "Hz");
+        errors.check_positive(&format!("/sensor/resonances/{i}/damping_ratio"), p.damping_ratio, 2.0, "");
+        errors.check_range(&format!("/sensor/resonances/{i}/gain"), p.gain, 0.0, 10.0, "");
+        resonances.push(p);
+        filled_resonances.push(ResonanceSpec {
+            natural_hz: Some(p.natural_hz),
+            damping_ratio: Some(p.damping_ratio),
+            gain: Some(p.gain),
+        });
+    }
+    let b = spec.background.clone().unwrap_or_default();
+    let noise = b.noise_rms_m_s2.unwrap_or(sensor_defaults::NOISE_RMS_M_S2);
+    errors.check_range("/sensor/background/noise_rms_m_s2", noise, 0.0, 1e4, "m/s^2");
+    let harmonics = b.shaft_harmonics_m_s2.clone().unwrap_or_else(|| sensor_defaults::SHAFT_HARMONICS_M_S2.to_vec());
+    if harmonics.len() > MAX_BACKGROUND_LINES {
+        errors.push(
+            "/sensor/background/shaft_harmonics_m_s2",
+            format!("{} harmonics exceed the limit of {MAX_BACKGROUND_LINES}", harmonics.len()),
+        );
+    }
+    for (i, &a) in harmonics.iter().enumerate().take(MAX_BACKGROUND_LINES) {
+        errors.check_range(&format!("/sensor/background/shaft_harmonics_m_s2/{i}"), a, 0.0, 1e4, "m/s^2");
+    }
+    let tone_specs = b.tones.clone().unwrap_or_default();
+    if tone_specs.len() > MAX_BACKGROUND_LINES {
+        errors.push(
+            "/sensor/background/tones",
+            format!("{} tones exceed the limit of {MAX_BACKGROUND_LINES}", tone_specs.len()),
+        );
+    }
+    let nyquist = 0.5 * output.sample_rate_hz;
+    for (i, t) in tone_specs.iter().enumerate().take(MAX_BACKGROUND_LINES) {
+        // Added after decimation: a tone at or above Nyquist would alias.
+        errors.check_positive(&format!("/sensor/background/tones/{i}/hz"), t.hz, nyquist * (1.0 - 1e-12), "Hz");
+        errors.check_range(&format!("/sensor/background/tones/{i}/rms_m_s2"), t.rms_m_s2, 0.0, 1e4, "m/s^2");
+    }
+    let harmonics: Vec<f64> = harmonics.into_iter().take(MAX_BACKGROUND_LINES).collect();
+    let tone_specs: Vec<ToneSpec> = tone_specs.into_iter().take(MAX_BACKGROUND_LINES).collect();
+    let params = SensorParams {
+        direction_rad: direction.to_radians(),
+        housing,
+        resonances,
+        background: BackgroundParams {
+            noise_rms_m_s2: noise,
+            shaft_harmonics_m_s2: harmonics.clone(),
+            tones: tone_specs.iter().map(|t| ToneParams { hz: t.hz, rms_m_s2: t.rms_m_s2 }).collect(),
+        },
+    };
+    let filled = SensorSpec {
+        direction_deg: Some(direction),
+        housing: Some(HousingSpec {
+            mass_kg: Some(housing.mass_kg),
+            natural_hz: Some(housing.natural_hz),
+            damping_ratio: Some(housing.damping_ratio),
+        }),
+        resonances: Some(filled_resonances),
+        background: Some(BackgroundSpec {
+            noise_rms_m_s2: Some(noise),
+            shaft_harmonics_m_s2: Some(harmonics),
+            tones: Some(tone_specs),
+        }),
+    };
+    (params, filled)
+}
+
+/// The measurement path's channels need the path: a clear refusal, at the channel, without it.
+fn check_sensor_channels(output: &Output, has_sensor: bool, errors: &mut FieldErrors) {
+    if has_sensor {
+        return;
+    }
+    for (i, c) in output.channels.iter().enumerate() {
+        if c.needs_sensor() {
+            errors.push(
+                format!("/output/channels/{i}"),
+                format!(
+                    "{} is read through the measurement path (MODEL.md §10): give a `sensor` section \
+                     (`{{}}` for its defaults) or a preset that has one",
+                    c.name()
+                ),
+            );
+        }
+    }
+}
+
 fn fill_output(spec: OutputSpec, limits: &Limits, errors: &mut FieldErrors) -> (Output, OutputSpec) {
     let duration = spec.duration_s.unwrap_or(defaults::DURATION_S);
     errors.check_positive("/output/duration_s", duration, Limit::MaxDurationS(limits.max_duration_s), "s");
@@ -977,7 +1117,8 @@ mod tests {
         for p in presets::all() {
             let req = SimulationRequest { preset: Some(p.name.into()), ..SimulationRequest::default() };
             let sim = normalize(&req, &Limits::default()).unwrap_or_else(|e| panic!("{}: {e:?}", p.name));
-            assert!(sim.config.fault.is_some(), "{}", p.name);
+            // Only the healthy reference has no defect.
+            assert_eq!(sim.config.fault.is_none(), p.name.contains("healthy"), "{}", p.name);
         }
         assert_eq!(pointers(r#"{"preset": "zheng2099"}"#), ["/preset"]);
     }
@@ -1139,5 +1280,97 @@ mod tests {
         );
         let sim = norm(r#"{"bearing": {"designation": "skf 6205 2rs jem"}}"#).unwrap();
         assert_eq!(sim.request.bearing.unwrap().designation.as_deref(), Some("6205-2RS JEM"));
+    }
+
+    #[test]
+    fn a_sensor_channel_needs_a_sensor_section_or_a_preset_with_one() {
+        let errs = norm(r#"{"output": {"channels": ["accel_y", "accel_sensor"]}}"#).unwrap_err();
+        assert_eq!(errs.len(), 1, "{errs:?}");
+        assert_eq!(errs[0].pointer, "/output/channels/1");
+        assert!(errs[0].message.contains("sensor"), "{}", errs[0].message);
+        assert_eq!(pointers(r#"{"output": {"channels": ["accel_housing_x"]}}"#), ["/output/channels/0"]);
+        let ok = norm(r#"{"sensor": {}, "output": {"channels": ["accel_sensor"]}}"#).unwrap();
+        assert!(ok.config.sensor.is_some());
+        let ok = norm(r#"{"preset": "cwru-6205-healthy-1797", "output": {"channels": ["accel_sensor"]}}"#).unwrap();
+        assert!(ok.config.sensor.is_some());
+    }
+
+    #[test]
+    fn the_sensor_section_shows_its_defaults_and_is_a_fixed_point() {
+        let sim = norm(r#"{"operating": {"load_angle_deg": 250}, "sensor": {}}"#).unwrap();
+        let json = serde_json::to_value(&sim.request).unwrap();
+        let s = &json["sensor"];
+        assert_eq!(s["direction_deg"], 250.0, "the load direction by default: {s}");
+        assert_eq!(s["housing"]["natural_hz"], 1400.0);
+        assert_eq!(s["resonances"][0]["natural_hz"], 3400.0);
+        assert!(s["background"]["noise_rms_m_s2"].as_f64().is_some(), "{s}");
+        let again = normalize(&sim.request, &Limits::default()).unwrap();
+        assert_eq!(again.request, sim.request);
+        assert_eq!(again.config, sim.config);
+        // Without the section nothing appears.
+        let plain = serde_json::to_value(&norm("{}").unwrap().request).unwrap();
+        assert!(plain.get("sensor").is_none());
+    }
+
+    #[test]
+    fn sensor_fields_are_checked_with_pointers() {
+        let mut got = pointers(
+            r#"{"sensor": {"direction_deg": 400, "housing": {"mass_kg": 0, "damping_ratio": -1},
+                "resonances": [{"natural_hz": -5}, {"gain": 11}],
+                "background": {"noise_rms_m_s2": -1, "shaft_harmonics_m_s2": [0.1, -0.2],
+                    "tones": [{"hz": 30000, "rms_m_s2": 0.1}]}}}"#,
+        );
+        got.sort();
+        assert_eq!(
+            got,
+            [
+                "/sensor/background/noise_rms_m_s2",
+                "/sensor/background/shaft_harmonics_m_s2/1",
+                "/sensor/background/tones/0/hz",
+                "/sensor/direction_deg",
+                "/sensor/housing/damping_ratio",
+                "/sensor/housing/mass_kg",
+                "/sensor/resonances/0/natural_hz",
+                "/sensor/resonances/1/gain",
+            ]
+        );
+        let five = r#"{"sensor": {"resonances": [{}, {}, {}, {}, {}]}}"#;
+        assert_eq!(pointers(five), ["/sensor/resonances"]);
+        assert!(norm(r#"{"sensor": {"resonances": []}}"#).unwrap().config.sensor.unwrap().resonances.is_empty());
+    }
+
+    #[test]
+    fn a_resonance_above_the_output_nyquist_is_allowed_and_noted_in_the_plan() {
+        let sim = norm(
+            r#"{"sensor": {"resonances": [{"natural_hz": 3400}, {"natural_hz": 20000}]},
+                "output": {"sample_rate_hz": 25600}}"#,
+        )
+        .unwrap();
+        assert_eq!(sim.plan.notes.len(), 1, "{:?}", sim.plan.notes);
+        let text = serde_json::to_value(&sim.plan).unwrap()["notes"][0].as_str().unwrap().to_owned();
+        assert!(text.contains("resonances[1]") && text.contains("12800"), "{text}");
+        assert!(norm("{}").unwrap().plan.notes.is_empty());
+    }
+
+    #[test]
+    fn a_preload_keeps_every_contact_closed_at_the_static_start() {
+        for clearance in [presets::CWRU_CLEARANCE_UM, -20.0] {
+            let mut request = presets::get("cwru-6205-healthy-1797").unwrap().request;
+            if let Some(g) = request.bearing.as_mut().and_then(|b| b.geometry.as_mut()) {
+                g.clearance_um = clearance;
+            }
+            let sim = normalize(&request, &Limits::default()).unwrap();
+            assert_eq!(sim.config.bearing.geometry.clearance_m, clearance * 1e-6);
+            let prepared = prepare(&sim.config).unwrap();
+            let state = &prepared.state;
+            assert!(state.inner_loads_n.iter().all(|&q| q > 0.0), "{clearance} um: {:?}", state.inner_loads_n);
+            assert!(state.outer_loads_n.iter().all(|&q| q > 0.0), "{clearance} um: {:?}", state.outer_loads_n);
+        }
+        assert_eq!(
+            pointers(
+                r#"{"bearing": {"geometry": {"balls": 9, "ball_diameter_mm": 7.94, "pitch_diameter_mm": 39.04, "clearance_um": -21}}}"#
+            ),
+            ["/bearing/geometry/clearance_um"]
+        );
     }
 }

@@ -37,6 +37,61 @@ pub struct Plan {
     pub static_max_ball_load_n: f64,
     /// The impact model used: `edge` only when asked for on a raceway defect.
     pub impact_model: ImpactKind,
+    /// What the run does that its figures do not say (e.g. a sensor resonance above the output's
+    /// Nyquist frequency), one sentence each.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    #[schema(value_type = Vec<String>)]
+    pub notes: Vec<PlanNote>,
+}
+
+/// One note of a plan, typed where it is made and rendered to text in one place.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlanNote {
+    /// A sensor resonance lies above the output's Nyquist frequency: it is integrated at the
+    /// solver's step, before the anti-alias filter, so it still shapes every impact, but its own
+    /// ringing is filtered out of the output.
+    ResonanceAboveNyquist {
+        /// Its index in `sensor.resonances`.
+        index: usize,
+        /// Its frequency (Hz).
+        natural_hz: f64,
+        /// Half the output rate (Hz).
+        nyquist_hz: f64,
+    },
+}
+
+impl std::fmt::Display for PlanNote {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PlanNote::ResonanceAboveNyquist { index, natural_hz, nyquist_hz } => write!(
+                f,
+                "sensor.resonances[{index}] at {} Hz is above the output's Nyquist frequency ({} Hz): it is \
+                 integrated at the solver's step before the anti-alias filter, so it shapes every impact, \
+                 but its ringing itself is filtered out of the output",
+                crate::validation::number(*natural_hz),
+                crate::validation::number(*nyquist_hz)
+            ),
+        }
+    }
+}
+
+impl Serialize for PlanNote {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_str(self)
+    }
+}
+
+/// The plan's notes on a run configuration.
+fn plan_notes(config: &RunConfig) -> Vec<PlanNote> {
+    let nyquist_hz = 0.5 * config.output.sample_rate_hz;
+    let Some(sensor) = &config.sensor else { return Vec::new() };
+    sensor
+        .resonances
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.natural_hz >= nyquist_hz)
+        .map(|(index, r)| PlanNote::ResonanceAboveNyquist { index, natural_hz: r.natural_hz, nyquist_hz })
+        .collect()
 }
 
 /// The model parameters of a run configuration.
@@ -133,6 +188,7 @@ pub fn prepare(config: &RunConfig) -> Result<Prepared, SimError> {
         static_ring_deflection_um: state.ring_deflection_m * 1e6,
         static_max_ball_load_n: state.most_loaded_ball_n(),
         impact_model: if model.has_edge_contacts() { ImpactKind::Edge } else { ImpactKind::None },
+        notes: plan_notes(config),
     };
     Ok(Prepared { model, state, plan })
 }

@@ -2,9 +2,10 @@
 //! request; fields the user gives override it.
 
 use super::request::{
-    Channel, FaultLocation, FaultSpec, OperatingSpec, OutputSpec, SimulationRequest, SizeSpec, SpeedProfileSpec,
+    BackgroundSpec, Channel, FaultLocation, FaultSpec, HousingSpec, OperatingSpec, OutputSpec, ResonanceSpec,
+    SensorSpec, SimulationRequest, SizeSpec, SpeedProfileSpec,
 };
-use crate::bearing::BearingSpec;
+use crate::bearing::{BearingSpec, GeometrySpec, catalog};
 use crate::validation::{FieldError, quote};
 use serde::Serialize;
 use serde_json::Value;
@@ -50,6 +51,86 @@ fn paper_case(rpm: f64, load_n: f64, location: FaultLocation, stages_mm: [f64; 3
     }
 }
 
+/// The CWRU presets' source: the rig, what was assumed, and the fit of the measurement path.
+const CWRU_SOURCE: &str = "CWRU Bearing Data Center (0.007 in EDM faults, 0.011 in deep, 0 HP, 1797 rpm). The rig's \
+     radial load is not published: 500 N is assumed. The preload (a negative clearance), the housing, the sensor \
+     resonance and the background are MODEL.md §10's, fitted once to the 12 kHz drive-end records 130 (outer race), \
+     105 (inner race) and 97 (healthy) and shared by the four classes (docs/model.md §10). Output at the rig's 12 kHz.";
+
+/// The CWRU drive-end bearing's total diametral clearance in the presets (um): negative, a preload
+/// fitted to record 105's modulation (MODEL.md §10 [extension]).
+pub const CWRU_CLEARANCE_UM: f64 = -7.0;
+
+/// The measurement path shared by the CWRU presets (MODEL.md §10's defaults, fitted once).
+pub fn cwru_sensor() -> SensorSpec {
+    use crate::model::sensor::defaults as d;
+    SensorSpec {
+        direction_deg: Some(270.0),
+        housing: Some(HousingSpec {
+            mass_kg: Some(d::HOUSING_MASS_KG),
+            natural_hz: Some(d::HOUSING_HZ),
+            damping_ratio: Some(d::HOUSING_DAMPING),
+        }),
+        resonances: Some(vec![ResonanceSpec {
+            natural_hz: Some(d::RESONANCE_HZ),
+            damping_ratio: Some(d::RESONANCE_DAMPING),
+            gain: Some(d::RESONANCE_GAIN),
+        }]),
+        background: Some(BackgroundSpec {
+            noise_rms_m_s2: Some(d::NOISE_RMS_M_S2),
+            shaft_harmonics_m_s2: Some(d::SHAFT_HARMONICS_M_S2.to_vec()),
+            tones: Some(Vec::new()),
+        }),
+    }
+}
+
+/// One CWRU class at 0 HP: the 6205 with its fitted preload, 500 N, the 0.007 in fault (none for
+/// `healthy`), 1 % slip, the sensor of [`cwru_sensor`], `accel_sensor` first among the channels.
+fn cwru_preset(name: &'static str, title: &'static str, location: FaultLocation) -> Preset {
+    // The catalog's geometry with the preload (a test checks the designation resolves).
+    let geometry = catalog::lookup("6205-2RS JEM")
+        .map(|e| GeometrySpec { clearance_um: CWRU_CLEARANCE_UM, ..GeometrySpec::from_geometry(&e.geometry) });
+    let fault = match location {
+        FaultLocation::None => FaultSpec { location: Some(FaultLocation::None), ..FaultSpec::default() },
+        FaultLocation::Ball => FaultSpec {
+            location: Some(FaultLocation::Ball),
+            depth_mm: Some(0.2794),
+            size: Some(SizeSpec::Constant { size_mm: 0.1778 }),
+            ..FaultSpec::default()
+        },
+        _ => FaultSpec {
+            location: Some(location),
+            angle_deg: Some(270.0),
+            depth_mm: Some(0.2794),
+            size: Some(SizeSpec::Constant { size_mm: 0.1778 }),
+            ..FaultSpec::default()
+        },
+    };
+    Preset {
+        name,
+        title,
+        source: CWRU_SOURCE,
+        request: SimulationRequest {
+            bearing: Some(BearingSpec { designation: Some("6205-2RS JEM".into()), geometry }),
+            operating: Some(OperatingSpec {
+                shaft_speed_rpm: Some(1797.0),
+                radial_load_n: Some(500.0),
+                load_angle_deg: Some(270.0),
+                speed_profile: None,
+            }),
+            fault: Some(fault),
+            output: Some(OutputSpec {
+                sample_rate_hz: Some(12000.0),
+                channels: Some(vec![Channel::AccelSensor, Channel::AccelX, Channel::AccelY]),
+                slip: Some(0.01),
+                ..OutputSpec::default()
+            }),
+            sensor: Some(cwru_sensor()),
+            ..SimulationRequest::default()
+        },
+    }
+}
+
 /// Every preset, in a stable order.
 pub fn all() -> Vec<Preset> {
     vec![
@@ -78,30 +159,29 @@ pub fn all() -> Vec<Preset> {
             source: PAPER,
             request: paper_case(2400.0, 10000.0, FaultLocation::Inner, [0.14, 0.43, 0.71]),
         },
-        Preset {
-            name: "cwru-6205-outer-1797",
-            title: "CWRU drive-end SKF 6205-2RS JEM with a 0.007 in (0.178 mm) outer-race fault at 6 o'clock, 1797 rpm",
-            source: "CWRU Bearing Data Center (0.007 in EDM fault, 0.011 in deep, 0 HP, 1797 rpm). The rig's radial \
-                     load is not published: 500 N is assumed. Output at the rig's 12 kHz.",
-            request: SimulationRequest {
-                bearing: Some(BearingSpec { designation: Some("6205-2RS JEM".into()), geometry: None }),
-                operating: Some(OperatingSpec {
-                    shaft_speed_rpm: Some(1797.0),
-                    radial_load_n: Some(500.0),
-                    load_angle_deg: Some(270.0),
-                    speed_profile: None,
-                }),
-                fault: Some(FaultSpec {
-                    location: Some(FaultLocation::Outer),
-                    angle_deg: Some(270.0),
-                    depth_mm: Some(0.2794),
-                    size: Some(SizeSpec::Constant { size_mm: 0.1778 }),
-                    ..FaultSpec::default()
-                }),
-                output: Some(OutputSpec { sample_rate_hz: Some(12000.0), ..OutputSpec::default() }),
-                ..SimulationRequest::default()
-            },
-        },
+        cwru_preset(
+            "cwru-6205-outer-1797",
+            "CWRU drive-end SKF 6205-2RS JEM with a 0.007 in (0.178 mm) outer-race fault at 6 o'clock, 1797 rpm, \
+             as its housing accelerometer sees it",
+            FaultLocation::Outer,
+        ),
+        cwru_preset(
+            "cwru-6205-inner-1797",
+            "CWRU drive-end SKF 6205-2RS JEM with a 0.007 in (0.178 mm) inner-race fault, 1797 rpm, as its \
+             housing accelerometer sees it",
+            FaultLocation::Inner,
+        ),
+        cwru_preset(
+            "cwru-6205-ball-1797",
+            "CWRU drive-end SKF 6205-2RS JEM with a 0.007 in (0.178 mm) ball fault, 1797 rpm, as its housing \
+             accelerometer sees it",
+            FaultLocation::Ball,
+        ),
+        cwru_preset(
+            "cwru-6205-healthy-1797",
+            "CWRU drive-end SKF 6205-2RS JEM, healthy, 1797 rpm, as its housing accelerometer sees it",
+            FaultLocation::None,
+        ),
         Preset {
             name: "uer204-runup-outer",
             title: "UER204 run-up from 1200 to 2400 rpm over 4 s at 12 kN with a 0.3 mm outer-race fault \

@@ -41,6 +41,10 @@ pub struct SimulationRequest {
     /// Signal length, rate, channels and realism options.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub output: Option<OutputSpec>,
+    /// What an accelerometer on the housing sees (MODEL.md §10): housing, sensor resonances and
+    /// the machine's background. Needed by the `accel_sensor` and `accel_housing_*` channels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor: Option<SensorSpec>,
     /// Seed of every random process (fault growth, slip, noise): same request + seed = same signal.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
@@ -281,11 +285,17 @@ pub enum Channel {
     /// Tachometer: a 0/5 V square wave, high on the first half of each of its
     /// `output.tach_pulses_per_rev` periods per revolution (V).
     TachV,
+    /// The housing accelerometer's reading: housing, resonances and background (m/s^2; needs `sensor`).
+    AccelSensor,
+    /// Housing acceleration, x: no resonance, no background (m/s^2; needs `sensor`).
+    AccelHousingX,
+    /// Housing acceleration, y: no resonance, no background (m/s^2; needs `sensor`).
+    AccelHousingY,
 }
 
 impl Channel {
     /// Every channel, in documentation order.
-    pub const ALL: [Channel; 9] = [
+    pub const ALL: [Channel; 12] = [
         Channel::AccelX,
         Channel::AccelY,
         Channel::VelX,
@@ -295,11 +305,22 @@ impl Channel {
         Channel::FaultSizeMm,
         Channel::ShaftSpeedRpm,
         Channel::TachV,
+        Channel::AccelSensor,
+        Channel::AccelHousingX,
+        Channel::AccelHousingY,
     ];
 
-    /// True for the ring accelerations (what an accelerometer measures; what envelope analysis reads).
+    /// True for the accelerations (ring, housing, sensor): what envelope analysis reads.
     pub fn is_acceleration(self) -> bool {
-        matches!(self, Channel::AccelX | Channel::AccelY)
+        matches!(
+            self,
+            Channel::AccelX | Channel::AccelY | Channel::AccelSensor | Channel::AccelHousingX | Channel::AccelHousingY
+        )
+    }
+
+    /// True for the channels of the measurement path, which need a `sensor` section.
+    pub fn needs_sensor(self) -> bool {
+        matches!(self, Channel::AccelSensor | Channel::AccelHousingX | Channel::AccelHousingY)
     }
 
     /// The name used in requests, streams and CSV headers.
@@ -314,13 +335,20 @@ impl Channel {
             Channel::FaultSizeMm => "fault_size_mm",
             Channel::ShaftSpeedRpm => "shaft_speed_rpm",
             Channel::TachV => "tach_v",
+            Channel::AccelSensor => "accel_sensor",
+            Channel::AccelHousingX => "accel_housing_x",
+            Channel::AccelHousingY => "accel_housing_y",
         }
     }
 
     /// The unit of the channel's samples.
     pub fn unit(self) -> &'static str {
         match self {
-            Channel::AccelX | Channel::AccelY => "m/s^2",
+            Channel::AccelX
+            | Channel::AccelY
+            | Channel::AccelSensor
+            | Channel::AccelHousingX
+            | Channel::AccelHousingY => "m/s^2",
             Channel::VelX | Channel::VelY => "m/s",
             Channel::DispX | Channel::DispY => "m",
             Channel::FaultSizeMm => "mm",
@@ -367,4 +395,102 @@ pub struct OutputSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 1, maximum = 4096)]
     pub tach_pulses_per_rev: Option<u32>,
+}
+
+/// The measurement path of MODEL.md §10: the outer race's force into a linear housing, base-excited
+/// resonances between the housing and the reading, and a background added after decimation. Every
+/// field is optional; the defaults are the fit to the CWRU drive-end records (docs/model.md §10).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "direction_deg": 270.0,
+    "housing": {"mass_kg": 7.0, "natural_hz": 1400.0, "damping_ratio": 0.05},
+    "resonances": [{"natural_hz": 3400.0, "damping_ratio": 0.025, "gain": 1.0}],
+    "background": {"noise_rms_m_s2": 0.7, "shaft_harmonics_m_s2": [0.005], "tones": [{"hz": 120.0, "rms_m_s2": 0.01}]}
+}))]
+pub struct SensorSpec {
+    /// The accelerometer's axis (deg, as the load angle); default the load direction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -360.0, maximum = 360.0)]
+    pub direction_deg: Option<f64>,
+    /// The housing's mass, natural frequency and damping.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub housing: Option<HousingSpec>,
+    /// 0 to 4 resonances between the housing and the reading; default one at 3.4 kHz. A list given
+    /// replaces the default (`[]` for none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_items = 4)]
+    pub resonances: Option<Vec<ResonanceSpec>>,
+    /// Everything else the machine does: noise, shaft harmonics, tones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub background: Option<BackgroundSpec>,
+}
+
+/// The housing: a linear mass on a spring and damper in x and y, driven by the outer race's force.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct HousingSpec {
+    /// m_p (kg).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 10000.0)]
+    pub mass_kg: Option<f64>,
+    /// f_p (Hz); default 1400.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100000.0)]
+    pub natural_hz: Option<f64>,
+    /// zeta_p; default 0.05.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 2.0)]
+    pub damping_ratio: Option<f64>,
+}
+
+/// A base-excited resonance (the sensor's mount, a structural mode): unit gain far below it, about
+/// gain / (2 damping_ratio) at it. One above the output's Nyquist frequency still shapes each
+/// impact before the anti-alias filter; the plan's notes say so.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ResonanceSpec {
+    /// f_k (Hz); default 3400.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100000.0)]
+    pub natural_hz: Option<f64>,
+    /// zeta_k; default 0.025.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 2.0)]
+    pub damping_ratio: Option<f64>,
+    /// g_k; default 1 (0: the resonance changes nothing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 10.0)]
+    pub gain: Option<f64>,
+}
+
+/// The background, added to `accel_sensor` after decimation, seeded like every random part.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BackgroundSpec {
+    /// RMS of white noise (m/s^2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 10000.0)]
+    pub noise_rms_m_s2: Option<f64>,
+    /// Peak amplitudes (m/s^2) of the shaft harmonics 1x, 2x, ..., each at a random phase from the
+    /// seed and following the shaft angle (a varying speed carries them along); at most 32.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_items = 32)]
+    pub shaft_harmonics_m_s2: Option<Vec<f64>>,
+    /// Tones at fixed frequencies (mains, gear mesh), each at a random phase from the seed; at most 32.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_items = 32)]
+    pub tones: Option<Vec<ToneSpec>>,
+}
+
+/// A tone of the background.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ToneSpec {
+    /// Frequency (Hz), below the output's Nyquist frequency.
+    #[schema(exclusive_minimum = 0.0)]
+    pub hz: f64,
+    /// RMS (m/s^2).
+    #[schema(minimum = 0.0, maximum = 10000.0)]
+    pub rms_m_s2: f64,
 }

@@ -11,7 +11,8 @@ use super::normalize::Simulation;
 use super::prepare::{Prepared, prepare};
 use super::request::Channel;
 use crate::model::random::{Rng, streams};
-use crate::model::{RING_X, RING_Y, SpeedSchedule, rpm_to_rad_per_s};
+use crate::model::sensor::Readings;
+use crate::model::{Background, MeasurementPath, RING_X, RING_Y, SpeedSchedule, rpm_to_rad_per_s};
 use crate::solver::{Decimator, NewtonOptions};
 use std::collections::VecDeque;
 use std::f64::consts::TAU;
@@ -94,6 +95,9 @@ enum Source {
     ShaftSpeed,
     /// The tach square wave, exact at the sample's own time (a filtered square wave would ring).
     Tach,
+    /// The sensor's reading: a filtered quantity (index into the frame) plus the background,
+    /// added after decimation (MODEL.md §10).
+    Sensor(usize),
 }
 
 /// Tach high level (V).
@@ -107,13 +111,18 @@ struct SpeedChannels {
 }
 
 impl SpeedChannels {
+    /// (shaft speed in rad/s, shaft angle since the first output sample in rad) at output time `t_o` (s).
+    fn rate_and_angle(&mut self, t_o: f64) -> (f64, f64) {
+        match &mut self.schedule {
+            Some(s) => (s.profile().rate_at(t_o), s.output_angle(t_o)),
+            None => (self.rate_rad_per_s, self.rate_rad_per_s * t_o),
+        }
+    }
+
     /// (shaft speed in rpm, tach in V) at output time `t_o` (s).
     fn at(&mut self, t_o: f64) -> (f64, f64) {
         // The angle since the first output sample: the tach is high there (Phi = 0).
-        let (rate, angle) = match &mut self.schedule {
-            Some(s) => (s.profile().rate_at(t_o), s.output_angle(t_o)),
-            None => (self.rate_rad_per_s, self.rate_rad_per_s * t_o),
-        };
+        let (rate, angle) = self.rate_and_angle(t_o);
         let cycles = self.pulses_per_rev * angle / TAU;
         let tach = if cycles - cycles.floor() < 0.5 { TACH_HIGH_V } else { 0.0 };
         (rate * 60.0 / TAU, tach)
@@ -131,6 +140,9 @@ fn filtered_quantities(channels: &[Channel]) -> (Vec<Channel>, Vec<Source>) {
             sources.push(Source::ShaftSpeed);
         } else if c == Channel::TachV {
             sources.push(Source::Tach);
+        } else if c == Channel::AccelSensor {
+            sources.push(Source::Sensor(filtered.len()));
+            filtered.push(c);
         } else {
             sources.push(Source::Filtered(filtered.len()));
             filtered.push(c);
@@ -182,6 +194,20 @@ pub fn run(
         pulses_per_rev: f64::from(config.output.tach_pulses_per_rev),
     };
     let wants_speed = sources.iter().any(|s| matches!(s, Source::ShaftSpeed | Source::Tach));
+    // The measurement path (MODEL.md §10), only when one of its channels is asked for: it reads
+    // the outer race's force of each accepted step, one-way.
+    let sensor = config.sensor.as_ref().filter(|_| channels.iter().any(|c| c.needs_sensor()));
+    let mut path = match sensor {
+        Some(params) => {
+            let housing = channels.iter().any(|c| matches!(c, Channel::AccelHousingX | Channel::AccelHousingY));
+            let mut path = MeasurementPath::new(params, dt, housing).map_err(SimError::Model)?;
+            path.start(system.housing_force_n(stepper.displacement()));
+            Some(path)
+        }
+        None => None,
+    };
+    let mut background = sensor.map(|p| Background::new(&p.background, config.seed));
+    let mut readings = Readings::default();
     let mut chunk = new_chunk(0, 0, channels.len(), chunk_samples);
     let mut frames_out = 0u64;
     let mut emitted = 0u64;
@@ -202,6 +228,9 @@ pub fn run(
                 Channel::VelY => v[RING_Y],
                 Channel::DispX => u[RING_X],
                 Channel::DispY => u[RING_Y],
+                Channel::AccelSensor => readings.sensor,
+                Channel::AccelHousingX => readings.housing_x,
+                Channel::AccelHousingY => readings.housing_y,
                 Channel::FaultSizeMm | Channel::ShaftSpeedRpm | Channel::TachV => 0.0,
             };
         }
@@ -223,6 +252,14 @@ pub fn run(
                         Source::FaultSize => size_mm,
                         Source::ShaftSpeed => rpm,
                         Source::Tach => tach,
+                        Source::Sensor(i) => match background.as_mut() {
+                            Some(b) => {
+                                let t_o = j as f64 / config.output.sample_rate_hz;
+                                let (_, angle) = speed.rate_and_angle(t_o);
+                                out[i] + b.sample(t_o, angle)
+                            }
+                            None => out[i],
+                        },
                     };
                     if let Some((rng, rms)) = noise.as_mut()
                         && matches!(channels[c], Channel::AccelX | Channel::AccelY)
@@ -261,6 +298,9 @@ pub fn run(
             }
         }
         let report = stepper.step(&mut system, dt)?;
+        if let Some(p) = path.as_mut() {
+            readings = p.step(system.housing_force_n(stepper.displacement()));
+        }
         steps += 1;
         iterations += u64::from(report.iterations);
         max_iterations = max_iterations.max(report.iterations);
@@ -330,5 +370,48 @@ mod tests {
         let healthy =
             normalize(&parse_json(br#"{"fault": {"location": "none"}}"#).unwrap(), &Limits::default()).unwrap();
         assert_eq!(crate::sim::prepare::fault_size_mm(&healthy.config, &times).unwrap(), None);
+    }
+
+    /// Every channel of a run, in request order.
+    fn all_channels(sim: &crate::sim::Simulation) -> Vec<Vec<f32>> {
+        let mut values = vec![Vec::new(); sim.config.output.channels.len()];
+        run(sim, 1000, &AtomicBool::new(false), &mut |_| {}, &mut |chunk| {
+            for (v, c) in values.iter_mut().zip(&chunk.samples) {
+                v.extend_from_slice(c);
+            }
+            Flow::Continue
+        })
+        .unwrap();
+        values
+    }
+
+    #[test]
+    fn the_measurement_path_is_one_way_the_ring_channels_do_not_change() {
+        let plain = br#"{"preset": "cwru-6205-outer-1797", "output": {"duration_s": 0.02, "settle_s": 0.01,
+            "channels": ["accel_x", "accel_y"]}}"#;
+        let with = br#"{"preset": "cwru-6205-outer-1797", "output": {"duration_s": 0.02, "settle_s": 0.01,
+            "channels": ["accel_x", "accel_y", "accel_sensor", "accel_housing_x", "accel_housing_y"]}}"#;
+        let a = all_channels(&normalize(&parse_json(plain).unwrap(), &Limits::default()).unwrap());
+        let b = all_channels(&normalize(&parse_json(with).unwrap(), &Limits::default()).unwrap());
+        assert_eq!(a[0], b[0]);
+        assert_eq!(a[1], b[1]);
+        let rms = |x: &[f32]| (x.iter().map(|v| f64::from(*v).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
+        // The outer race's impacts reach the housing and, lifted by the resonance, the sensor.
+        let (sensor, hx, hy) = (rms(&b[2]), rms(&b[3]), rms(&b[4]));
+        assert!(sensor > 0.5 && hy > 0.05 && hx > 0.0, "{sensor} {hx} {hy}");
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_sensor_signal_and_another_seed_another() {
+        let body = |seed: u64| {
+            format!(
+                r#"{{"preset": "cwru-6205-healthy-1797", "seed": {seed},
+                "output": {{"duration_s": 0.01, "settle_s": 0.005, "channels": ["accel_sensor"]}}}}"#
+            )
+        };
+        let sim = |seed| normalize(&parse_json(body(seed).as_bytes()).unwrap(), &Limits::default()).unwrap();
+        let (a, b, c) = (all_channels(&sim(4)), all_channels(&sim(4)), all_channels(&sim(5)));
+        assert_eq!(a, b);
+        assert_ne!(a, c);
     }
 }

@@ -586,8 +586,9 @@ async fn oversized_lists_and_echoed_input_give_small_problems_with_their_pointer
     assert!(message.len() < 300 && message.contains("(20000000 characters)"), "{message}");
 
     // The same for a preset name, a channel name (serde's message) and an analysis unit.
+    // (The message lists the known presets: ten names since the CWRU classes joined.)
     let (_, p) = post(&server, &json!({"preset": "p".repeat(100_000)})).await;
-    assert!(messages(&p)[0].len() < 300 && messages(&p)[0].contains("(100000 characters)"), "{p}");
+    assert!(messages(&p)[0].len() < 400 && messages(&p)[0].contains("(100000 characters)"), "{p}");
     let (_, p) = post(&server, &json!({"output": {"channels": ["c".repeat(100_000)]}})).await;
     assert_eq!(p["errors"][0]["pointer"], "/output/channels/0");
     assert!(messages(&p)[0].len() < 400 && messages(&p)[0].contains("(100000 characters)"), "{p}");

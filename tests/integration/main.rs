@@ -26,6 +26,7 @@ mod http_shutdown;
 mod http_simulation;
 mod http_spec_examples;
 mod physics;
+mod sensor_cwru;
 mod signal_cwru;
 mod store_conformance;
 mod variable_speed;

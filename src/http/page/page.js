@@ -6,6 +6,8 @@
 const $ = (id) => document.getElementById(id);
 const KEY_STORE = "spall.api_key";
 let presets = [];
+// The channel the waveform and the spectrum show: the housing accelerometer's when the preset has one.
+let shownChannel = "accel_y";
 let currentJob = null;
 
 // ---- the API, with the key when one is set -------------------------------------------------
@@ -118,6 +120,9 @@ async function submitSimulation(event) {
   const form = $("simulate-form");
   clearProblems(form);
   $("simulate").disabled = true;
+  const chosen = presets.find((p) => p.name === $("preset").value);
+  const presetChannels = (chosen && getPointer(chosen.request, "/output/channels")) || [];
+  shownChannel = presetChannels.includes("accel_sensor") ? "accel_sensor" : "accel_y";
   try {
     const response = await api("/v1/simulations", {
       method: "POST",
@@ -205,11 +210,11 @@ async function followSeries(id, job) {
   const height = canvas.height;
   ctx.fillStyle = "#ffffff";
   ctx.fillRect(0, 0, width, height);
-  const response = await api(`/v1/simulations/${id}/series?format=ndjson&channels=accel_y`);
+  const response = await api(`/v1/simulations/${id}/series?format=ndjson&channels=${shownChannel}`);
   if (!response.ok) return;
   let expected = 1;
   let scale = 0;
-  let channel = "accel_y";
+  let channel = shownChannel;
   const lows = new Float64Array(width).fill(Infinity);
   const highs = new Float64Array(width).fill(-Infinity);
   let seen = 0;
@@ -305,7 +310,7 @@ async function showImage(img, response) {
 }
 
 async function showResult(id) {
-  const response = await api(`/v1/simulations/${id}/spectrum`);
+  const response = await api(`/v1/simulations/${id}/spectrum?channel=${shownChannel}`);
   if (!response.ok) {
     const problem = await problemOf(response);
     $("job-problem").textContent = problem.title + (problem.detail ? ": " + problem.detail : "");
@@ -314,7 +319,7 @@ async function showResult(id) {
   const analysis = await response.json();
   showVerdict(analysis, $("verdict"), $("verdict-score"), $("indicators"));
   $("result").hidden = false;
-  await showImage($("envelope-plot"), await api(`/v1/simulations/${id}/plot?kind=envelope`));
+  await showImage($("envelope-plot"), await api(`/v1/simulations/${id}/plot?kind=envelope&channel=${shownChannel}`));
 }
 
 async function download(button) {

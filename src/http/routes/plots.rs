@@ -49,7 +49,7 @@ pub enum PlotKind {
 pub struct PlotParams {
     /// `waveform`, `spectrum`, `envelope` (default) or `fault_size`.
     pub kind: Option<PlotKind>,
-    /// The channel: for spectra an acceleration channel (default `accel_y`, else `accel_x`), for a
+    /// The channel: for spectra an acceleration channel (default `accel_sensor`, else `accel_y`, else the first), for a
     /// waveform any channel of the job (default the first).
     pub channel: Option<String>,
     /// Spectra: lower edge of the envelope band (Hz), with `band_high_hz`; default the job's plan.

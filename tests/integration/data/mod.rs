@@ -17,7 +17,13 @@ pub fn data_dir() -> PathBuf {
 
 /// The path of `cwru/<file>`, or `None` after a loud message when the data folder is absent.
 pub fn cwru_file(file: &str) -> Option<PathBuf> {
-    let folder = data_dir().join("cwru");
+    data_file("cwru", file)
+}
+
+/// The path of `<folder>/<file>` under the data folder, or `None` after a loud message when the
+/// folder is absent (a failure under `SPALL_REQUIRE_DATA=1`).
+pub fn data_file(folder: &str, file: &str) -> Option<PathBuf> {
+    let folder = data_dir().join(folder);
     if !folder.is_dir() {
         let required = std::env::var("SPALL_REQUIRE_DATA").is_ok_and(|v| v == "1");
         assert!(!required, "SPALL_REQUIRE_DATA=1 but {} is not a folder", folder.display());
