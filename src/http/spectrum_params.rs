@@ -2,7 +2,7 @@
 //! turned into `signal::AnalysisOptions`, and the cache of computed spectra per job and parameters.
 
 use super::error::ApiError;
-use crate::signal::analysis::MAX_HARMONICS;
+use crate::signal::limits::MAX_HARMONICS;
 use crate::signal::{AnalysisOptions, SpectrumKind};
 use crate::sim::request::{Channel, SpeedProfileSpec};
 use crate::store::{JobId, JobRecord};

@@ -13,6 +13,7 @@ pub mod error;
 pub mod indicators;
 pub mod iso20816;
 pub mod kurtogram;
+pub mod limits;
 pub mod lines;
 pub mod markers;
 pub mod notes;

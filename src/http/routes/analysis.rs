@@ -10,7 +10,7 @@ use crate::http::views::SimulationSpectrum;
 use crate::model::SpeedSchedule;
 use crate::plot;
 use crate::problem::Problem;
-use crate::signal::analysis::MAX_ANALYSIS_SAMPLES;
+use crate::signal::limits::MAX_ANALYSIS_SAMPLES;
 use crate::signal::notes::Note;
 use crate::signal::recording::{Column, DecodeOptions, Format, Unit, decode, from_samples};
 use crate::signal::{

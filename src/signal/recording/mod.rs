@@ -17,8 +17,8 @@ mod wav;
 pub use mat::{MatVariable, mat_variables};
 pub use units::{INCH_M, STANDARD_GRAVITY_M_S2, Unit};
 
-use super::analysis::MAX_ANALYSIS_SAMPLES;
 use super::error::{SignalError, check_range};
+use super::limits::MAX_ANALYSIS_SAMPLES;
 use super::planner::SpectrumPlanner;
 use crate::validation::quote;
 use realfft::num_complex::Complex64;
