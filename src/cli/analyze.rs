@@ -49,7 +49,8 @@ pub struct AnalyzeArgs {
     /// Column (CSV, JSON rows) or channel (WAV): zero-based index or header name.
     #[arg(long, value_name = "N")]
     pub column: Option<String>,
-    /// Envelope band in Hz, e.g. 2000,5000; default: chosen by the fast kurtogram.
+    /// Envelope band in Hz, e.g. 2000,5000; default: options.band_selection (the whole band, after
+    /// cepstrum pre-whitening; '{"band_selection": "kurtogram"}' for the fast kurtogram's).
     #[arg(long, value_name = "LO,HI")]
     pub band: Option<String>,
     /// File format when the extension does not say: csv, wav, mat, json.

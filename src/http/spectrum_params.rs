@@ -3,7 +3,7 @@
 
 use super::error::ApiError;
 use crate::signal::limits::MAX_HARMONICS;
-use crate::signal::{AnalysisOptions, SpectrumKind};
+use crate::signal::{AnalysisOptions, BandSelection, Preprocess, SpectrumKind};
 use crate::sim::request::{Channel, SpeedProfileSpec};
 use crate::store::{JobId, JobRecord};
 use crate::validation::FieldError;
@@ -34,6 +34,10 @@ pub struct SpectrumParams {
     pub max_hz: Option<f64>,
     /// Harmonics of each fault frequency to mark, 1..=20 (default 3).
     pub harmonics: Option<u32>,
+    /// `cepstrum_whitening` (default) or `none`: the preprocessing before the envelope.
+    pub preprocess: Option<Preprocess>,
+    /// `full_band` (default) or `kurtogram`: the envelope band when neither the query nor the plan gives one.
+    pub band_selection: Option<BandSelection>,
 }
 
 impl super::extract::QueryParams for SpectrumParams {
@@ -41,6 +45,8 @@ impl super::extract::QueryParams for SpectrumParams {
         match name {
             "harmonics" => Some(format!("an integer in 1..={MAX_HARMONICS}")),
             "kind" => Some("a spectrum kind: envelope, fft, order or order_envelope".into()),
+            "preprocess" => Some("cepstrum_whitening or none".into()),
+            "band_selection" => Some("full_band or kurtogram".into()),
             _ => None,
         }
     }
@@ -61,6 +67,10 @@ pub struct SpectrumRequest {
     pub max_hz: Option<f64>,
     /// Harmonics to mark, when given.
     pub harmonics: Option<u32>,
+    /// Preprocessing, when given.
+    pub preprocess: Option<Preprocess>,
+    /// Band selection, when given.
+    pub band_selection: Option<BandSelection>,
 }
 
 /// Where the envelope band of a simulation's spectrum came from.
@@ -71,8 +81,9 @@ pub enum BandOrigin {
     Query,
     /// The job's `plan.envelope_band_hz`: [0.5 f_ring,min, 2.5 f_ring,max] of the static tangent (MODEL.md §7).
     Plan,
-    /// Chosen by the fast kurtogram: no band was given and the plan's lies above this signal's Nyquist frequency.
-    Kurtogram,
+    /// Chosen by `band_selection` (the whole band, or the fast kurtogram): no band was given and the
+    /// plan's lies above this signal's Nyquist frequency.
+    Selection,
 }
 
 /// Whether the job's speed varies (its request's speed profile is not `constant`): its spectra are
@@ -196,22 +207,29 @@ pub fn validate(params: &SpectrumParams, record: &JobRecord) -> Result<SpectrumR
         errors.push(field("/harmonics", format!("{n} is outside 1..={MAX_HARMONICS}")));
     }
     match (channel_index, channel) {
-        (Some(channel_index), Some(channel)) if errors.is_empty() => {
-            Ok(SpectrumRequest { kind, channel_index, channel, band_hz, max_hz, harmonics: params.harmonics })
-        }
+        (Some(channel_index), Some(channel)) if errors.is_empty() => Ok(SpectrumRequest {
+            kind,
+            channel_index,
+            channel,
+            band_hz,
+            max_hz,
+            harmonics: params.harmonics,
+            preprocess: params.preprocess,
+            band_selection: params.band_selection,
+        }),
         _ => Err(ApiError::Validation(errors)),
     }
 }
 
 impl SpectrumRequest {
     /// The analysis options, with the band from the query, else the job's plan band when it fits below
-    /// Nyquist, else none (the kurtogram chooses); and where the band came from.
+    /// Nyquist, else none (`band_selection` chooses); and where the band came from.
     pub fn options(&self, plan_band_hz: Option<[f64; 2]>, nyquist_hz: f64) -> (AnalysisOptions, BandOrigin) {
         let defaults = AnalysisOptions::default();
         let (band, origin) = match (self.band_hz, plan_band_hz) {
             (Some((l, h)), _) => (Some((l, h)), BandOrigin::Query),
             (None, Some([l, h])) if l > 0.0 && l < h && h <= nyquist_hz => (Some((l, h)), BandOrigin::Plan),
-            (None, _) => (None, BandOrigin::Kurtogram),
+            (None, _) => (None, BandOrigin::Selection),
         };
         let options = AnalysisOptions {
             kind: self.kind,
@@ -219,6 +237,8 @@ impl SpectrumRequest {
             band_high_hz: band.map(|b| b.1),
             max_hz: self.max_hz,
             harmonics: self.harmonics.unwrap_or(defaults.harmonics),
+            preprocess: self.preprocess.unwrap_or(defaults.preprocess),
+            band_selection: self.band_selection.unwrap_or(defaults.band_selection),
             ..defaults
         };
         (options, origin)
@@ -250,6 +270,8 @@ struct SpectrumKey {
     band: Option<(u64, u64)>,
     max_hz: Option<u64>,
     harmonics: Option<u32>,
+    preprocess: Option<Preprocess>,
+    band_selection: Option<BandSelection>,
 }
 
 impl SpectrumKey {
@@ -261,6 +283,8 @@ impl SpectrumKey {
             band: r.band_hz.map(|(l, h)| (l.to_bits(), h.to_bits())),
             max_hz: r.max_hz.map(f64::to_bits),
             harmonics: r.harmonics,
+            preprocess: r.preprocess,
+            band_selection: r.band_selection,
         })
     }
 }
@@ -394,7 +418,7 @@ mod tests {
         assert_eq!(o.harmonics, AnalysisOptions::default().harmonics);
         // A plan band above Nyquist is not clamped: the kurtogram chooses, and says so.
         let (o, origin) = r.options(Some([1000.0, 5000.0]), 2000.0);
-        assert_eq!((o.band_low_hz, origin), (None, BandOrigin::Kurtogram));
+        assert_eq!((o.band_low_hz, origin), (None, BandOrigin::Selection));
         let p = SpectrumParams { band_low_hz: Some(2000.0), band_high_hz: Some(4000.0), ..Default::default() };
         let r = validate(&p, &record()).unwrap();
         assert_eq!(r.band_hz, Some((2000.0, 4000.0)));

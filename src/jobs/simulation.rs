@@ -6,8 +6,8 @@ use super::{NewJob, TenantQuota};
 use crate::bearing::FaultFrequencies;
 use crate::bearing::Geometry;
 use crate::signal::{
-    AnalysisOptions, Band, MarkerSettings, SignalError, SpectrumPlanner, Verdict, Window, analyze, marker_specs,
-    measure_markers, squared_envelope_spectrum, time_indicators,
+    AnalysisOptions, Band, MarkerSettings, Preprocess, SignalError, SpectrumPlanner, Verdict, Window, analyze,
+    marker_specs, measure_markers, squared_envelope_spectrum, time_indicators,
 };
 use crate::sim::{Flow, Limits, SimError, Simulation, SimulationRequest, normalize, run};
 use crate::solver::{SolverError, SystemError};
@@ -286,6 +286,9 @@ pub fn diagnosis_summary(
     let options = AnalysisOptions {
         band_low_hz: fits.then_some(low),
         band_high_hz: fits.then_some(high),
+        // The model's own signal in its planned resonance band holds no foreign discrete lines to
+        // whiten away, and the summary stays comparable with the jobs summarised before.
+        preprocess: Preprocess::None,
         ..AnalysisOptions::default()
     };
     let analysis = analyze(samples, sample_rate_hz, bearing, shaft_speed_rpm, &options, planner).ok()?;
@@ -295,7 +298,7 @@ pub fn diagnosis_summary(
         Verdict::InnerRace => diagnosis.scores.inner_race,
         Verdict::Ball => diagnosis.scores.ball,
         Verdict::Cage => diagnosis.scores.cage,
-        Verdict::None => 0.0,
+        Verdict::None | Verdict::Inconclusive => 0.0,
     };
     Some(DiagnosisSummary { verdict: diagnosis.verdict, score_db })
 }

@@ -41,6 +41,7 @@ fn analysis_line(analysis: &Analysis, prefix: Option<&str>, band_origin: Option<
         let how = band_origin.unwrap_or(match band.source {
             BandSource::Explicit => "as given",
             BandSource::Kurtogram => "chosen by the kurtogram",
+            BandSource::FullBand => "the whole band",
         });
         parts.push(format!("envelope band {:.0}-{:.0} Hz ({how})", band.low_hz, band.high_hz));
     }

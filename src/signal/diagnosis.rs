@@ -1,17 +1,31 @@
-//! Diagnosis from the squared-envelope markers: a score per fault family and a verdict with the
-//! evidence that produced it.
+//! Diagnosis from the squared-envelope markers: the evidence per fault family, a confidence
+//! derived from it, and a verdict.
 //!
 //! A family can be the verdict only through its fundamental (BPFO, BPFI, 2 BSF, FTF): the line
 //! must stand `min_prominence` times above its local floor, carry at least `min_modulation` of
 //! the mean squared envelope (the band's energy modulated at the fault rate), and not be better
 //! explained by a colliding line of another family. Harmonics and sidebands only add to the
-//! score, and only when no other family's line is expected within the collision distance (half
+//! evidence, and only when no other family's line is expected within the collision distance (half
 //! the search tolerance, 1 % by default): on the 6205, 3 x BPFO and 2 x BPFI are 0.7 % apart.
-//! The verdict is `none` when no fundamental passes. A noise-free simulation is strictly periodic,
-//! so even a healthy bearing's envelope has a clean line at BPFO (varying compliance) over a floor
-//! of round-off: its prominence is huge and only the modulation test can hold it back; give
-//! simulated signals measurement noise for a meaningful verdict.
+//! The ball family is read as a ball defect strikes: the 2 BSF line (both races once per spin),
+//! its harmonics, its FTF sidebands (the cage carries the ball in and out of the load zone) and
+//! the odd BSF lines.
+//!
+//! **Confidence.** The squared envelope of Gaussian noise has exponentially distributed bins
+//! (chi-squared, 2 degrees of freedom), so one bin exceeds `p` times the median with probability
+//! `2^-p`, and the largest of `M` independent bins does with `1 - (1 - 2^-p)^M`. Each measured line
+//! of a family (the fundamental over its search window, every harmonic and sideband over its
+//! coherence window) gets that chance of being noise; their product `P` is the chance that noise
+//! alone shows the family's lines this strongly. The family's `evidence` is `-log10 P` (decades)
+//! and its `confidence` is `1 - P`: in [0, 1], rising with the fundamental's prominence and, once
+//! the fundamental is detected, with every harmonic or sideband found. The verdict is the detected
+//! family with the most evidence; `inconclusive` (both named in `competing`) when a second detected
+//! family's evidence is within `COMPETING_DECADES` of it; `none` when no fundamental passes. A
+//! noise-free simulation is strictly periodic, so even a healthy bearing's envelope has a clean
+//! line at BPFO (varying compliance) over a floor of round-off: its prominence is huge and only the
+//! modulation test can hold it back; give simulated signals measurement noise for a meaningful verdict.
 
+use super::envelope::Band;
 use super::markers::{Family, Marker, Source};
 use super::spectrum::Spectrum;
 use serde::Serialize;
@@ -30,6 +44,8 @@ pub enum Verdict {
     Cage,
     /// No fault line stands out.
     None,
+    /// Two families' evidence is too close to pick one: both are named in `competing`.
+    Inconclusive,
 }
 
 impl Verdict {
@@ -41,6 +57,7 @@ impl Verdict {
             Verdict::Ball => "ball",
             Verdict::Cage => "cage",
             Verdict::None => "none",
+            Verdict::Inconclusive => "inconclusive",
         }
     }
 
@@ -87,6 +104,13 @@ impl Default for DiagnosisSettings {
     }
 }
 
+/// A second detected family whose evidence is within this many decades of the strongest one's
+/// (a noise probability within a factor of ten) makes the verdict `inconclusive`.
+pub const COMPETING_DECADES: f64 = 1.0;
+/// Effective noise bandwidth of the Hann window (bins): neighbouring bins closer than this are not
+/// independent, so a window of `w` Hz holds `w / (1.5 resolution)` independent bins.
+const HANN_ENBW_BINS: f64 = 1.5;
+
 /// Score of each fault family.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Scores {
@@ -122,13 +146,29 @@ pub struct FamilyEvidence {
     /// The score: the fundamental's dB above the support threshold, plus half the mean of its
     /// harmonics' and a quarter the mean of its sidebands' (lines absent or too weak count 0).
     pub score: f64,
+    /// Number of harmonics (and odd BSF lines for the ball) found in support.
+    pub harmonics_found: usize,
+    /// Number of sidebands found in support.
+    pub sidebands_found: usize,
+    /// The band whose squared envelope the evidence was read in (Hz).
+    pub band: Band,
+    /// Decades of evidence: -log10 of the chance that noise alone shows these lines this strongly.
+    pub evidence: f64,
+    /// 1 - that chance: in [0, 1], monotone in the fundamental's prominence and in each
+    /// harmonic's and sideband's (these count once the fundamental is detected).
+    pub confidence: f64,
 }
 
 /// The verdict, the scores and the evidence.
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Diagnosis {
-    /// `outer_race`, `inner_race`, `ball`, `cage` or `none`.
+    /// `outer_race`, `inner_race`, `ball`, `cage`, `none`, or `inconclusive` (see `competing`).
     pub verdict: Verdict,
+    /// The verdict family's confidence; for `none`, the most confident family's (from its
+    /// fundamental alone, as no fundamental passed); for `inconclusive`, the stronger competitor's.
+    pub confidence: f64,
+    /// The families whose evidence competes, strongest first, when the verdict is `inconclusive`.
+    pub competing: Vec<Verdict>,
     /// Score of every family (0 when nothing supports it).
     pub scores: Scores,
     /// The evidence per family.
@@ -143,21 +183,43 @@ fn decibels_over(prominence: f64, threshold: f64) -> f64 {
     if prominence > threshold { 20.0 * (prominence / threshold).log10() } else { 0.0 }
 }
 
-/// Diagnoses from markers measured on the squared-envelope `spectrum` whose mean squared
-/// envelope (the line removed at 0 Hz) is `mean_squared_envelope`.
+/// The chance that the largest of `bins` independent noise bins of a squared-envelope spectrum
+/// stands `prominence` times above their median: `1 - (1 - 2^-p)^M`.
+pub fn noise_probability(prominence: f64, bins: f64) -> f64 {
+    if !prominence.is_finite() {
+        return if prominence > 0.0 { f64::MIN_POSITIVE } else { 1.0 };
+    }
+    let single = 2f64.powf(-prominence.max(0.0));
+    // 1 - (1 - q)^M, without cancellation for small q.
+    (-(bins.max(1.0) * (-single).ln_1p()).exp_m1()).clamp(f64::MIN_POSITIVE, 1.0)
+}
+
+/// Diagnoses from markers measured on the squared-envelope `spectrum` of `band`, whose mean
+/// squared envelope (the line removed at 0 Hz) is `mean_squared_envelope`.
 pub fn diagnose(
     spectrum: &Spectrum,
     markers: &[Marker],
     mean_squared_envelope: f64,
+    band: Band,
     settings: &DiagnosisSettings,
 ) -> Diagnosis {
     let mut families = Vec::new();
     for family in [Family::OuterRace, Family::InnerRace, Family::Ball, Family::Cage] {
-        families.push(family_evidence(family, spectrum, markers, mean_squared_envelope, settings));
+        families.push(family_evidence(family, spectrum, markers, mean_squared_envelope, band, settings));
     }
-    let winner =
-        families.iter().filter(|f| f.fundamental_detected).max_by(|a, b| a.score.total_cmp(&b.score)).map(|f| f.family);
-    let verdict = winner.unwrap_or(Verdict::None);
+    let mut detected: Vec<&FamilyEvidence> = families.iter().filter(|f| f.fundamental_detected).collect();
+    detected.sort_by(|a, b| b.evidence.total_cmp(&a.evidence));
+    let (verdict, competing) = match detected.as_slice() {
+        [] => (Verdict::None, Vec::new()),
+        [first, second, ..] if first.evidence - second.evidence < COMPETING_DECADES => {
+            (Verdict::Inconclusive, vec![first.family, second.family])
+        }
+        [first, ..] => (first.family, Vec::new()),
+    };
+    let confidence = match detected.first() {
+        Some(f) => f.confidence,
+        None => families.iter().map(|f| f.confidence).fold(0.0, f64::max),
+    };
     let score_of = |v: Verdict| families.iter().find(|f| f.family == v).map_or(0.0, |f| f.score);
     let scores = Scores {
         outer_race: score_of(Verdict::OuterRace),
@@ -166,9 +228,19 @@ pub fn diagnose(
         cage: score_of(Verdict::Cage),
     };
     let mut evidence = Vec::new();
-    match winner {
-        Some(v) => evidence.push(format!("verdict {}: the strongest family whose fundamental stands out", v.name())),
-        None => evidence.push("verdict none: no fault fundamental stands out of the envelope spectrum".into()),
+    match (verdict, competing.as_slice()) {
+        (Verdict::None, _) => {
+            evidence.push("verdict none: no fault fundamental stands out of the envelope spectrum".into())
+        }
+        (Verdict::Inconclusive, [a, b]) => evidence.push(format!(
+            "verdict inconclusive: {} and {} both stand out, their evidence within {COMPETING_DECADES} decade",
+            a.name(),
+            b.name()
+        )),
+        (v, _) => evidence.push(format!(
+            "verdict {}: the detected family with the most evidence (confidence {confidence:.3})",
+            v.name()
+        )),
     }
     for f in &families {
         evidence.push(describe(f, markers, settings));
@@ -176,14 +248,16 @@ pub fn diagnose(
     let rule = format!(
         "a family can be the verdict only through its fundamental (BPFO, BPFI, 2BSF, FTF) in the squared-envelope \
          spectrum: at least {}x its local median floor, at least {} of the mean squared envelope, and not closer to another \
-         family's expected line; the detected family with the highest score wins, none when no fundamental passes. \
-         The score is the fundamental's dB above {}x its floor, plus half the mean dB of the family's harmonics (odd BSF \
-         lines for the ball) and a quarter that of its sidebands, each counted when it sits within 0.5 % (or two bins) of \
-         where the fundamental as found puts it; lines of another family expected within the collision distance are \
-         left out.",
+         family's expected line. Each family's evidence is -log10 of the chance that Gaussian noise shows its lines this \
+         strongly (a bin exceeds p times the median with probability 2^-p; the fundamental over its search window, and once \
+         it is detected each harmonic, odd BSF line and sideband over its coherence window of 0.5 % or two bins around where \
+         the fundamental as found puts it; lines of another family expected within the collision distance are left out); \
+         confidence is 1 minus that chance. The detected family with the most evidence wins; inconclusive when a second \
+         detected family is within {COMPETING_DECADES} decade of it; none when no fundamental passes. The score (dB above \
+         {}x the floor, plus half the mean dB of the harmonics and a quarter that of the sidebands) is kept for comparison.",
         settings.min_prominence, settings.min_modulation, settings.support_prominence
     );
-    Diagnosis { verdict, scores, families, evidence, rule }
+    Diagnosis { verdict, confidence, competing, scores, families, evidence, rule }
 }
 
 fn family_evidence(
@@ -191,8 +265,10 @@ fn family_evidence(
     spectrum: &Spectrum,
     markers: &[Marker],
     mean_squared: f64,
+    band: Band,
     s: &DiagnosisSettings,
 ) -> FamilyEvidence {
+    let independent = |width_hz: f64| width_hz / (HANN_ENBW_BINS * spectrum.resolution_hz);
     let mine: Vec<&Marker> = markers.iter().filter(|m| m.family == family).collect();
     // The ball's strike rate is 2 BSF; odd BSF harmonics support it (even ones are 2 BSF's own).
     let fundamental = mine.iter().copied().find(|m| m.is_fundamental() && m.source != Source::Bsf);
@@ -211,6 +287,11 @@ fn family_evidence(
             supporting_sidebands: sidebands,
             collisions,
             score,
+            harmonics_found: 0,
+            sidebands_found: 0,
+            band,
+            evidence: 0.0,
+            confidence: 0.0,
         };
     };
     let label = fund.label.clone();
@@ -220,6 +301,9 @@ fn family_evidence(
         (Some(_), false) => Some(0.0),
         _ => None,
     };
+    // log10 of the chance that noise alone shows the lines found.
+    let mut log_noise = 0.0;
+    let mut log_fundamental = 0.0;
     if let Some(found) = fund.found_hz {
         let better_explained = closer_elsewhere(fund, found, markers);
         if better_explained {
@@ -229,6 +313,12 @@ fn family_evidence(
             && modulation.is_some_and(|q| q >= s.min_modulation)
             && !better_explained;
         score += prominence.map_or(0.0, |p| decibels_over(p, s.support_prominence));
+        if let Some(p) = prominence
+            && !better_explained
+        {
+            log_noise += noise_probability(p, independent(fund.search_hz.width_hz())).log10();
+        }
+        log_fundamental = log_noise;
         // Harmonics and sidebands must sit where the fundamental as found puts them (a speed
         // error or slip moves the whole family together), not merely somewhere in their window.
         let shift = found - fund.expected_hz;
@@ -256,6 +346,7 @@ fn family_evidence(
                 continue;
             };
             let p = peak.amplitude / floor.max(f64::MIN_POSITIVE);
+            log_noise += noise_probability(p, independent(2.0 * tolerance_hz)).log10();
             if p < s.support_prominence {
                 continue;
             }
@@ -282,10 +373,17 @@ fn family_evidence(
         fundamental_prominence: prominence,
         fundamental_modulation: modulation,
         fundamental_detected: detected,
-        supporting_harmonics: harmonics,
-        supporting_sidebands: sidebands,
         collisions,
         score,
+        harmonics_found: harmonics.len(),
+        sidebands_found: sidebands.len(),
+        band,
+        // Harmonics and sidebands add to the evidence of a detected fundamental only: a family
+        // is classified by its fundamental, so the lines of an undetected one carry nothing.
+        evidence: -(if detected { log_noise } else { log_fundamental }),
+        confidence: 1.0 - 10f64.powf(if detected { log_noise } else { log_fundamental }),
+        supporting_harmonics: harmonics,
+        supporting_sidebands: sidebands,
     }
 }
 
@@ -335,7 +433,10 @@ fn describe(f: &FamilyEvidence, markers: &[Marker], s: &DiagnosisSettings) -> St
     if !f.collisions.is_empty() {
         text.push_str(&format!("; set aside {}", f.collisions.join("; ")));
     }
-    text.push_str(&format!("; score {:.1}", f.score));
+    text.push_str(&format!(
+        "; score {:.1}, evidence {:.1} decades, confidence {:.3}",
+        f.score, f.evidence, f.confidence
+    ));
     text
 }
 
@@ -361,7 +462,7 @@ mod tests {
         let f = FaultFrequencies::at_rpm(&g, 1797.0);
         let spectrum = spectrum_with(lines);
         let markers = measure_markers(&spectrum, &marker_specs(&f, 3, 2), &MarkerSettings::default());
-        diagnose(&spectrum, &markers, mean_squared, &DiagnosisSettings::default())
+        diagnose(&spectrum, &markers, mean_squared, Band::new(2000.0, 5000.0), &DiagnosisSettings::default())
     }
 
     fn freqs() -> FaultFrequencies {

@@ -23,11 +23,13 @@ pub mod recording;
 pub mod spectrum;
 pub mod speed;
 pub mod synthetic;
+pub mod whitening;
 pub mod window;
 
 pub use analysis::{
-    Analysis, AnalysisOptions, BandChoice, BandSource, RecordingInfo, SpectrumAxis, SpectrumDocument, SpectrumKind,
-    SpeedSource, analyze, analyze_orders, analyze_recording, analyze_recording_with_speed,
+    Analysis, AnalysisOptions, BandChoice, BandSelection, BandSource, Preprocess, RecordingInfo, SpectrumAxis,
+    SpectrumDocument, SpectrumKind, SpeedSource, analyze, analyze_orders, analyze_recording,
+    analyze_recording_with_speed,
 };
 pub use diagnosis::{Diagnosis, DiagnosisSettings, Verdict, diagnose};
 pub use envelope::{Band, EnvelopeSpectrum, squared_envelope_spectrum};

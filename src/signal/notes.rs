@@ -21,6 +21,15 @@ pub enum Note {
         /// Its spectral kurtosis.
         spectral_kurtosis: f64,
     },
+    /// The envelope band is the whole band above DC (`band_selection = full_band`).
+    BandFull {
+        /// The band (Hz).
+        low_hz: f64,
+        /// The band (Hz).
+        high_hz: f64,
+    },
+    /// The signal was cepstrum pre-whitened before the band choice and the envelope.
+    CepstrumWhitened,
     /// The caller gave the envelope band.
     BandGiven {
         /// The band (Hz).
@@ -107,6 +116,15 @@ impl fmt::Display for Note {
                  kurtosis {spectral_kurtosis:.2})"
             ),
             Note::BandGiven { low_hz, high_hz } => write!(f, "envelope band {low_hz:.0}-{high_hz:.0} Hz as given"),
+            Note::BandFull { low_hz, high_hz } => write!(
+                f,
+                "envelope band {low_hz:.1}-{high_hz:.0} Hz: the whole band above DC (band_selection full_band)"
+            ),
+            Note::CepstrumWhitened => write!(
+                f,
+                "the signal was cepstrum pre-whitened (each DFT bin divided by its magnitude, power kept): envelope \
+                 amplitudes are those of the whitened signal (preprocess cepstrum_whitening)"
+            ),
             Note::BandFromPlan { low_hz, high_hz } => write!(
                 f,
                 "envelope band {low_hz:.0}-{high_hz:.0} Hz is the simulation's plan.envelope_band_hz (0.5 x the lower \
@@ -115,10 +133,10 @@ impl fmt::Display for Note {
             Note::PlanBandAboveNyquist { low_hz, high_hz, nyquist_hz } => write!(
                 f,
                 "the plan's envelope band {low_hz:.0}-{high_hz:.0} Hz reaches above this signal's Nyquist frequency \
-                 {nyquist_hz:.0} Hz, so the fast kurtogram chose the band"
+                 {nyquist_hz:.0} Hz, so band_selection chose the band"
             ),
             Note::NoPlanBand => {
-                write!(f, "the simulation has no planned envelope band, so the fast kurtogram chose the band")
+                write!(f, "the simulation has no planned envelope band, so band_selection chose the band")
             }
             Note::ShaftSpeed(account) => f.write_str(account),
             Note::MarkersNearDc { count, resolution_hz } => write!(

@@ -7,6 +7,7 @@
 mod common;
 mod data;
 
+mod benchmark_cwru;
 mod browser;
 mod cli_campaign;
 mod cli_frequencies_analyze;

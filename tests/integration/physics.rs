@@ -353,7 +353,12 @@ fn with_noise_the_diagnosis_names_the_simulated_fault() {
         let run = simulate(body);
         let band = run.sim.plan.envelope_band_hz;
         let options: AnalysisOptions =
-            serde_json::from_value(serde_json::json!({"band_low_hz": band[0], "band_high_hz": band[1]})).unwrap();
+            // Without slip the simulated impacts are strictly periodic: pre-whitening would remove
+            // them with the other discrete lines (docs/diagnosis.md), so this reads the raw envelope.
+            serde_json::from_value(
+                serde_json::json!({"band_low_hz": band[0], "band_high_hz": band[1], "preprocess": "none"}),
+            )
+            .unwrap();
         let mut planner = SpectrumPlanner::new();
         let analysis = analyze(
             &run.accel_y,

@@ -81,7 +81,9 @@ fn outer_race_130_is_outer_race_with_a_strong_bpfo() {
         );
         assert_eq!(a.diagnosis.verdict, Verdict::OuterRace, "{:#?}", a.diagnosis.evidence);
         assert!((found / 107.3 - 1.0).abs() < 0.01, "{found}");
-        assert!(prominence > 50.0, "{prominence}");
+        // Whitened (the default), the floor around BPFO is the whole band's: 40x, not the ~900x
+        // of the raw 2-5 kHz band.
+        assert!(prominence > 20.0, "{prominence}");
         let outer = &a.diagnosis.families[0];
         assert!(outer.supporting_harmonics.contains(&"2xBPFO".to_string()), "{:?}", outer);
         assert_eq!(a.strongest_lines[0].marker.as_deref(), Some("1xBPFO"), "{:?}", a.strongest_lines[0]);

@@ -14,8 +14,8 @@ use crate::signal::limits::MAX_ANALYSIS_SAMPLES;
 use crate::signal::notes::Note;
 use crate::signal::recording::{Column, DecodeOptions, Format, Unit, decode, from_samples};
 use crate::signal::{
-    Analysis, AnalysisOptions, AngleCurve, ErrorScope, SignalError, SpectrumKind, SpeedSource, analyze, analyze_orders,
-    analyze_recording_with_speed,
+    Analysis, AnalysisOptions, AngleCurve, BandSelection, ErrorScope, Preprocess, SignalError, SpectrumKind,
+    SpeedSource, analyze, analyze_orders, analyze_recording_with_speed,
 };
 use crate::sim::SimulationRequest;
 use crate::store::{JobRecord, JobStatus, read_channel};
@@ -151,7 +151,7 @@ pub async fn simulation_spectrum(
             analysis.notes.retain(|n| !matches!(n, Note::BandGiven { .. }));
             analysis.notes.push(Note::BandFromPlan { low_hz: band.low_hz, high_hz: band.high_hz });
         }
-        BandOrigin::Kurtogram => analysis.notes.push(match plan_band {
+        BandOrigin::Selection => analysis.notes.push(match plan_band {
             Some([low_hz, high_hz]) => Note::PlanBandAboveNyquist { low_hz, high_hz, nyquist_hz: fs / 2.0 },
             None => Note::NoPlanBand,
         }),
@@ -199,7 +199,9 @@ pub struct AnalysisRequest {
 
 /// The spec's example, a request that runs as sent (e.g. from the docs page's "Try it out"):
 /// 1024 samples (85 ms at 12 kHz) of impacts at the 6205's BPFO at 1797 rpm, ringing at 3 kHz,
-/// in g with a little deterministic noise; the analysis calls it `outer_race`.
+/// in g with a little deterministic noise; the analysis calls it `outer_race`. The impacts are
+/// strictly periodic (no slip), which is what cepstrum pre-whitening removes with the other
+/// discrete components, so the example asks for `preprocess: none`.
 fn analysis_request_example() -> serde_json::Value {
     use crate::bearing::{FaultFrequencies, catalog};
     use crate::signal::synthetic::{ImpulseTrain, Noise, add};
@@ -211,7 +213,8 @@ fn analysis_request_example() -> serde_json::Value {
     // Four decimals keep the example short and still far above the noise.
     let samples: Vec<f64> = signal.iter().map(|x| (x * 1e4).round() / 1e4).collect();
     serde_json::json!({"samples": samples, "sample_rate_hz": fs, "unit": "g",
-        "bearing": {"designation": "6205-2RS JEM"}, "shaft_speed_rpm": rpm, "band_hz": [2000, 5000]})
+        "bearing": {"designation": "6205-2RS JEM"}, "shaft_speed_rpm": rpm, "band_hz": [2000, 5000],
+        "options": {"preprocess": "none"}})
 }
 
 /// The `samples` array, refused as soon as it passes what any analysis accepts, so parsing
@@ -260,7 +263,7 @@ pub struct UploadParams {
     pub variable: Option<String>,
     /// CSV column or WAV channel: zero-based index or header name (required when there are several).
     pub column: Option<String>,
-    /// Lower edge of the envelope band (Hz), with `band_high_hz`; default: chosen by the fast kurtogram.
+    /// Lower edge of the envelope band (Hz), with `band_high_hz`; default: chosen by `band_selection`.
     pub band_low_hz: Option<f64>,
     /// Upper edge of the envelope band (Hz), at most Nyquist.
     pub band_high_hz: Option<f64>,
@@ -272,6 +275,10 @@ pub struct UploadParams {
     pub harmonics: Option<u32>,
     /// Refine the shaft speed from the shaft lines within +/- 3 % of nominal (default false).
     pub refine_speed: Option<bool>,
+    /// `cepstrum_whitening` (default) or `none`: the preprocessing before the envelope.
+    pub preprocess: Option<Preprocess>,
+    /// `full_band` (default) or `kurtogram`: the envelope band when none is given.
+    pub band_selection: Option<BandSelection>,
     /// The tach: a CSV column (index or header), a MATLAB variable or a WAV channel index; the
     /// speed then comes from its rising edges and the analysis is in orders (`shaft_speed_rpm`
     /// is not needed).
@@ -502,6 +509,8 @@ async fn analyse_upload(
         max_hz: params.max_hz,
         harmonics: params.harmonics.unwrap_or(defaults.harmonics),
         refine_speed: params.refine_speed.unwrap_or(defaults.refine_speed),
+        preprocess: params.preprocess.unwrap_or(defaults.preprocess),
+        band_selection: params.band_selection.unwrap_or(defaults.band_selection),
         ..defaults
     };
     let outcome: Outcome = app

@@ -231,13 +231,15 @@ async fn draw_spectrum(
         band_high_hz: params.band_high_hz,
         max_hz: params.max_hz,
         harmonics: params.harmonics,
+        preprocess: None,
+        band_selection: None,
     };
     let request = validate(&spectrum_params, record)?;
     let spectrum = simulation_spectrum(app, record, &request).await?;
     let band_origin = match spectrum.band_origin {
         BandOrigin::Query => "as given",
         BandOrigin::Plan => "the simulation's plan",
-        BandOrigin::Kurtogram => "chosen by the kurtogram",
+        BandOrigin::Selection => "chosen by band_selection",
     };
     let caption = Caption {
         title: simulation_title(&record.request),

@@ -32,6 +32,8 @@ pub enum BandSource {
     Explicit,
     /// Chosen by the fast kurtogram.
     Kurtogram,
+    /// The whole band above DC (`band_selection = full_band`).
+    FullBand,
 }
 
 /// The envelope band used, and why.

@@ -2,7 +2,7 @@
 //! `GET /v1/simulations/{id}/spectrum`, `POST /v1/analyses` and `spall analyze`.
 
 use super::document::{Analysis, WelchApplied, to_document, truncated};
-use super::options::{AnalysisOptions, SpectrumKind, check_input, explicit_band};
+use super::options::{AnalysisOptions, Preprocess, SpectrumKind, check_input, explicit_band};
 use super::orders::analyze_orders;
 use super::stages::{
     check_fault_lines_measured, diagnose_envelope, marker_reach_hz, marker_settings, returned_envelope,
@@ -176,6 +176,9 @@ pub fn analyze(
     let envelope = envelope?;
     let band_choice = pick.choice(envelope.mean_squared_envelope);
     notes.push(pick.note());
+    if options.preprocess == Preprocess::CepstrumWhitening {
+        notes.push(Note::CepstrumWhitened);
+    }
 
     let amplitude = amplitude_spectrum_if_needed(samples_m_s2, sample_rate_hz, &frame, &reach, options, planner)?;
     let shaft_speed = shaft_speed_used(&envelope.spectrum, amplitude.as_ref(), shaft_speed_rpm, options);
@@ -194,7 +197,8 @@ pub fn analyze(
         band,
         frame.nyquist_hz,
     )?;
-    let diagnosis = diagnose_envelope(&diagnosis_view, &envelope_markers, envelope.mean_squared_envelope, options);
+    let diagnosis =
+        diagnose_envelope(&diagnosis_view, &envelope_markers, envelope.mean_squared_envelope, band, options);
 
     let (returned, markers, document) = match options.kind {
         SpectrumKind::Envelope => {

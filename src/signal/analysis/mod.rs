@@ -17,7 +17,7 @@ pub use crate::signal::limits::{
 };
 pub use document::{Analysis, BandChoice, BandSource, RecordingInfo, SpectrumAxis, SpectrumDocument, WelchApplied};
 pub use hz::analyze;
-pub use options::{AnalysisOptions, SpectrumKind};
+pub use options::{AnalysisOptions, BandSelection, Preprocess, SpectrumKind};
 pub use orders::{DEFAULT_MAX_ORDER, analyze_orders};
 
 use crate::bearing::Geometry;

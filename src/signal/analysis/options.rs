@@ -36,6 +36,31 @@ impl SpectrumKind {
     }
 }
 
+/// What is done to the signal before the band choice and the envelope.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Preprocess {
+    /// Cepstrum pre-whitening (default): every DFT bin divided by its magnitude, which removes the
+    /// discrete lines and the resonances' colouring at once (Randall & Antoni 2011).
+    #[default]
+    CepstrumWhitening,
+    /// The signal as recorded.
+    None,
+}
+
+/// How the envelope band is chosen when the caller gives none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum BandSelection {
+    /// The whole band above DC up to Nyquist (default): after whitening, every band carries the
+    /// impacts equally (Smith & Randall 2015's best method on the CWRU data).
+    #[default]
+    FullBand,
+    /// The band of largest spectral kurtosis in Antoni's fast kurtogram (2007), computed on the
+    /// preprocessed signal.
+    Kurtogram,
+}
+
 /// Options of an analysis; every field is optional and has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields, default)]
@@ -45,7 +70,11 @@ pub struct AnalysisOptions {
     pub kind: SpectrumKind,
     /// Window of the returned spectrum and of the squared envelope: `hann` (default), `flat_top`, `rectangular`.
     pub window: Window,
-    /// Lower edge of the envelope band (Hz); give both edges or neither (then the kurtogram chooses).
+    /// Preprocessing: `cepstrum_whitening` (default) or `none`.
+    pub preprocess: Preprocess,
+    /// The envelope band when none is given: `full_band` (default) or `kurtogram`.
+    pub band_selection: BandSelection,
+    /// Lower edge of the envelope band (Hz); give both edges or neither (then `band_selection` chooses).
     pub band_low_hz: Option<f64>,
     /// Upper edge of the envelope band (Hz), at most Nyquist.
     pub band_high_hz: Option<f64>,
@@ -84,6 +113,8 @@ impl Default for AnalysisOptions {
         Self {
             kind: SpectrumKind::Envelope,
             window: Window::Hann,
+            preprocess: Preprocess::CepstrumWhitening,
+            band_selection: BandSelection::FullBand,
             band_low_hz: None,
             band_high_hz: None,
             max_hz: None,

@@ -2,7 +2,7 @@
 //! tach), by computed order tracking of the squared envelope (MODEL.md §9).
 
 use super::document::{Analysis, to_document, truncated};
-use super::options::{AnalysisOptions, SpectrumKind, check_input, explicit_band};
+use super::options::{AnalysisOptions, Preprocess, SpectrumKind, check_input, explicit_band};
 use super::stages::{
     check_fault_lines_measured, diagnose_envelope, marker_reach_hz, marker_settings, returned_envelope,
     transform_and_choose_band,
@@ -88,6 +88,9 @@ pub fn analyze_orders(
     let envelope = truncated(&envelope, tracked.clean_max_order.min(tracked.samples_per_rev * 0.5));
     let band_choice = pick.choice(mean_squared_envelope);
     notes.push(pick.note());
+    if options.preprocess == Preprocess::CepstrumWhitening {
+        notes.push(Note::CepstrumWhitened);
+    }
     let revolutions = tracked.samples.len() as f64 / tracked.samples_per_rev;
     notes.push(Note::OrderResampling {
         samples_per_rev: tracked.samples_per_rev,
@@ -105,7 +108,7 @@ pub fn analyze_orders(
         Band::new(0.0, band_orders),
         0.5 * tracked.samples_per_rev,
     )?;
-    let diagnosis = diagnose_envelope(&diagnosis_view, &envelope_markers, mean_squared_envelope, options);
+    let diagnosis = diagnose_envelope(&diagnosis_view, &envelope_markers, mean_squared_envelope, band, options);
     let (returned, markers, document) = match kind {
         SpectrumKind::OrderEnvelope => {
             let (view, markers) =

@@ -3,7 +3,7 @@
 //! diagnosis read on an envelope spectrum.
 
 use super::document::{BandChoice, BandSource, truncated};
-use super::options::AnalysisOptions;
+use super::options::{AnalysisOptions, BandSelection, Preprocess};
 use crate::bearing::FaultFrequencies;
 use crate::signal::diagnosis::{Diagnosis, DiagnosisSettings, diagnose};
 use crate::signal::envelope::Band;
@@ -13,6 +13,7 @@ use crate::signal::markers::{Family, Marker, MarkerSettings, MarkerSpec, measure
 use crate::signal::notes::Note;
 use crate::signal::planner::SpectrumPlanner;
 use crate::signal::spectrum::Spectrum;
+use crate::signal::whitening::cepstrum_prewhiten;
 use realfft::num_complex::Complex64;
 
 /// The envelope band as chosen, and who chose it.
@@ -47,15 +48,19 @@ impl BandPick {
                 level: k.level,
                 spectral_kurtosis: k.spectral_kurtosis,
             },
+            None if self.source == BandSource::FullBand => {
+                Note::BandFull { low_hz: self.band.low_hz, high_hz: self.band.high_hz }
+            }
             None => Note::BandGiven { low_hz: self.band.low_hz, high_hz: self.band.high_hz },
         }
     }
 }
 
-/// One forward transform of the signal, and the envelope band chosen on it: the caller's, or the
-/// kurtogram's narrowest band leaving room for `frequencies` (the nominal ones in Hz; in orders,
-/// those at the fastest speed). The bins go back to the planner when the choice fails; on
-/// success the caller owns them (and recycles them).
+/// One forward transform of the signal, preprocessed as `options.preprocess` says (cepstrum
+/// pre-whitening), and the envelope band chosen on it: the caller's, else the whole band above
+/// DC, or the kurtogram's narrowest band leaving room for `frequencies` (the nominal ones in Hz;
+/// in orders, those at the fastest speed). The bins go back to the planner when the choice fails;
+/// on success the caller owns them (and recycles them).
 pub(super) fn transform_and_choose_band(
     samples_m_s2: &[f64],
     sample_rate_hz: f64,
@@ -65,9 +70,17 @@ pub(super) fn transform_and_choose_band(
     planner: &mut SpectrumPlanner,
 ) -> Result<(Vec<Complex64>, BandPick), SignalError> {
     let n = samples_m_s2.len();
-    let bins = planner.real_forward(samples_m_s2, None);
+    let mut bins = planner.real_forward(samples_m_s2, None);
+    if options.preprocess == Preprocess::CepstrumWhitening {
+        cepstrum_prewhiten(&mut bins, n);
+    }
     if let Some(band) = explicit {
         return Ok((bins, BandPick { band, source: BandSource::Explicit, kurtogram: None }));
+    }
+    if options.band_selection == BandSelection::FullBand {
+        // From the first bin above DC to Nyquist.
+        let band = Band::new(sample_rate_hz / n as f64, 0.5 * sample_rate_hz);
+        return Ok((bins, BandPick { band, source: BandSource::FullBand, kurtogram: None }));
     }
     let kurtogram = kurtogram_from_bins(
         &bins,
@@ -176,6 +189,7 @@ pub(super) fn diagnose_envelope(
     view: &Spectrum,
     markers: &[Marker],
     mean_squared_envelope: f64,
+    band: Band,
     options: &AnalysisOptions,
 ) -> Diagnosis {
     let settings = DiagnosisSettings {
@@ -183,7 +197,7 @@ pub(super) fn diagnose_envelope(
         min_modulation: options.min_modulation,
         ..Default::default()
     };
-    diagnose(view, markers, mean_squared_envelope, &settings)
+    diagnose(view, markers, mean_squared_envelope, band, &settings)
 }
 
 /// The envelope spectrum as returned, up to `max`, with its markers (those of the diagnosis when

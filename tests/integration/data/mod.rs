@@ -33,3 +33,21 @@ pub fn cwru_file(file: &str) -> Option<PathBuf> {
     assert!(path.is_file(), "{} is missing from the data folder {}", file, folder.display());
     Some(path)
 }
+
+/// The folder `cwru-12k-de/` (the whole 12 kHz drive-end fault set), or `None` after a loud
+/// message when the data folder is absent (a failure with `SPALL_REQUIRE_DATA=1`).
+pub fn benchmark_dir() -> Option<PathBuf> {
+    let folder = data_dir().join("cwru-12k-de");
+    if !folder.is_dir() {
+        let required = std::env::var("SPALL_REQUIRE_DATA").is_ok_and(|v| v == "1");
+        assert!(!required, "SPALL_REQUIRE_DATA=1 but {} is not a folder", folder.display());
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED: {} not found, so the CWRU benchmark test did not run \
+             (set SPALL_DATA_DIR to the folder holding cwru-12k-de/)",
+            folder.display()
+        );
+        return None;
+    }
+    Some(folder)
+}
