@@ -34,7 +34,9 @@ pub struct SpectrumParams {
     pub max_hz: Option<f64>,
     /// Harmonics of each fault frequency to mark, 1..=20 (default 3).
     pub harmonics: Option<u32>,
-    /// `cepstrum_whitening` (default) or `none`: the preprocessing before the envelope.
+    /// `none` (default here) or `cepstrum_whitening`: the preprocessing before the envelope. A
+    /// simulation without slip is strictly periodic, and whitening would remove its fault lines
+    /// with the other discrete components; the job's summary diagnosis reads it unwhitened too.
     pub preprocess: Option<Preprocess>,
     /// `full_band` (default) or `kurtogram`: the envelope band when neither the query nor the plan gives one.
     pub band_selection: Option<BandSelection>,
@@ -237,7 +239,7 @@ impl SpectrumRequest {
             band_high_hz: band.map(|b| b.1),
             max_hz: self.max_hz,
             harmonics: self.harmonics.unwrap_or(defaults.harmonics),
-            preprocess: self.preprocess.unwrap_or(defaults.preprocess),
+            preprocess: self.preprocess.unwrap_or(Preprocess::None),
             band_selection: self.band_selection.unwrap_or(defaults.band_selection),
             ..defaults
         };

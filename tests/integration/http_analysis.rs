@@ -77,6 +77,8 @@ async fn the_spectrum_of_an_outer_race_job_marks_bpfo_and_posting_its_samples_gi
         "bearing": {"designation": "UER204"},
         "shaft_speed_rpm": 2100,
         "band_hz": plan_band,
+        // A simulation's spectra are read unwhitened (docs/diagnosis.md): ask for the same.
+        "options": {"preprocess": "none"},
     });
     let r = server.client.post(server.url("/v1/analyses")).json(&body).send().await.unwrap();
     assert_eq!(r.status(), 200);
