@@ -13,6 +13,7 @@ pub mod error;
 pub mod indicators;
 pub mod iso20816;
 pub mod kurtogram;
+pub mod limits;
 pub mod lines;
 pub mod markers;
 pub mod notes;
@@ -22,11 +23,13 @@ pub mod recording;
 pub mod spectrum;
 pub mod speed;
 pub mod synthetic;
+pub mod whitening;
 pub mod window;
 
 pub use analysis::{
-    Analysis, AnalysisOptions, BandChoice, BandSource, RecordingInfo, SpectrumAxis, SpectrumDocument, SpectrumKind,
-    SpeedSource, analyze, analyze_orders, analyze_recording, analyze_recording_with_speed,
+    Analysis, AnalysisOptions, BandChoice, BandSelection, BandSource, Preprocess, RecordingInfo, SpectrumAxis,
+    SpectrumDocument, SpectrumKind, SpeedSource, analyze, analyze_orders, analyze_recording,
+    analyze_recording_with_speed,
 };
 pub use diagnosis::{Diagnosis, DiagnosisSettings, Verdict, diagnose};
 pub use envelope::{Band, EnvelopeSpectrum, squared_envelope_spectrum};
