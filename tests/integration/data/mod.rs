@@ -44,11 +44,9 @@ pub fn benchmark_dir() -> Option<PathBuf> {
     if !folder.is_dir() {
         let required = std::env::var("SPALL_REQUIRE_DATA").is_ok_and(|v| v == "1");
         assert!(!required, "SPALL_REQUIRE_DATA=1 but {} is not a folder", folder.display());
-        let _ = writeln!(
-            std::io::stderr(),
-            "SKIPPED: {} not found, so the CWRU benchmark test did not run \
-             (set SPALL_DATA_DIR to the folder holding cwru-12k-de/)",
-            folder.display()
+        crate::common::skip::skipped(
+            "the CWRU benchmark test",
+            &format!("{} not found (set SPALL_DATA_DIR to the folder holding cwru-12k-de/)", folder.display()),
         );
         return None;
     }
